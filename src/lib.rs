@@ -1,0 +1,20 @@
+//! # cuspidal
+//!
+//! A toolkit for research on cuspidal robot manipulators: robots that can change inverse-kinematic
+//! solution (assembly mode) without crossing a singularity, such as the FANUC CRX series and the
+//! Kinova Jaco Gen2.
+//!
+//! The pipeline is `robot file -> kinematics -> all IK solutions -> aspect map -> connectivity ->
+//! time-optimal OCP -> verified result`. Modules are layered; each depends only on those before
+//! it in this list:
+//!
+//! - [`math`]: frames, rotations, angle wrapping, finite differences
+//! - [`robot`]: the immutable robot model and its TOML / URDF loaders, bundled robots
+//! - [`kinematics`]: FK, geometric Jacobian, `det J`, manipulability, `grad det J`
+//!
+//! Units are SI throughout: m, rad, s, kg, N m.
+#![warn(missing_docs)]
+
+pub mod kinematics;
+pub mod math;
+pub mod robot;
