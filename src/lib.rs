@@ -15,6 +15,12 @@
 //! Units are SI throughout: m, rad, s, kg, N m.
 #![warn(missing_docs)]
 
+pub mod aspects;
+pub mod dynamics;
+pub mod ik;
 pub mod kinematics;
 pub mod math;
+pub mod ocp;
+pub mod plan;
+pub mod plot;
 pub mod robot;

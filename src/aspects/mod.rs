@@ -1,0 +1,1 @@
+//! Aspect maps: grid and roadmap samplers, components, connectivity queries (being written).

@@ -1,0 +1,1 @@
+//! Rigid-body dynamics: RNEA with friction and its derivatives (being written).

@@ -1,0 +1,1 @@
+//! The time-optimal multiple-shooting OCP (being written).

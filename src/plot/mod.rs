@@ -1,0 +1,1 @@
+//! PNG figures with an embedded font (no system fontconfig) (being written).

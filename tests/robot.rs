@@ -1,0 +1,1 @@
+//! Robot loading, validation and kinematics (issue: foundation).
