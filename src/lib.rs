@@ -17,6 +17,7 @@
 
 pub mod aspects;
 pub mod dynamics;
+pub mod experiment;
 pub mod ik;
 pub mod kinematics;
 pub mod math;
@@ -24,3 +25,4 @@ pub mod ocp;
 pub mod plan;
 pub mod plot;
 pub mod robot;
+pub mod scan;

@@ -1,4 +1,8 @@
 //! End-to-end tests: one test binary, one module per area.
 
+mod aspects;
 mod common;
+mod dynamics;
+mod ik;
+mod ocp;
 mod robot;

@@ -1,8 +1,12 @@
 //! Command-line interface: argument parsing (clap) and the commands. Each command calls the
 //! same library functions a user of the crate would call.
 
+mod aspectscmd;
 mod common;
+mod ikcmd;
+mod plancmd;
 mod robotcmd;
+mod scancmd;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
@@ -25,6 +29,25 @@ enum Command {
     },
     /// Forward kinematics: tool pose, det J and manipulability of a configuration.
     Fk(robotcmd::FkArgs),
+    /// Every inverse-kinematic solution of a position (3R) or pose (6R), with det J, mu and copies.
+    Ik(ikcmd::IkArgs),
+    /// Aspect map: components of the singularity-free set per sign, sizes, memory and time.
+    Aspects(aspectscmd::AspectsArgs),
+    /// Workspace section of a 3R robot: critical values and regions coloured by IKS count.
+    Workspace(aspectscmd::WorkspaceArgs),
+    /// Which IKS of a target can be reached from q0 without crossing a singularity.
+    Connect(aspectscmd::ConnectArgs),
+    /// Time-optimal singularity-free trajectories (OCP of paper eq. 7).
+    Plan {
+        #[command(subcommand)]
+        cmd: plancmd::PlanCmd,
+    },
+    /// Workspace-wide cuspidality scan of one robot (map verdict, and cusp verdict for 3R).
+    Scan(scancmd::ScanArgs),
+    /// Cuspidality of every robot of a family file, one CSV row per robot (resumable, shardable).
+    Sweep(scancmd::SweepArgs),
+    /// Merge sweep shard CSVs, checking completeness and duplicates.
+    Merge(scancmd::MergeArgs),
 }
 
 /// Parse the command line and run the command.
@@ -33,5 +56,13 @@ pub fn run() -> Result<ExitCode> {
     match cli.command {
         Command::Robot { cmd } => robotcmd::robot(cmd),
         Command::Fk(a) => robotcmd::fk(a),
+        Command::Ik(a) => ikcmd::ik(a),
+        Command::Aspects(a) => aspectscmd::aspects_cmd(a),
+        Command::Workspace(a) => aspectscmd::workspace_cmd(a),
+        Command::Connect(a) => aspectscmd::connect_cmd(a),
+        Command::Plan { cmd } => plancmd::plan(cmd),
+        Command::Scan(a) => scancmd::scan(a),
+        Command::Sweep(a) => scancmd::sweep_cmd(a),
+        Command::Merge(a) => scancmd::merge_cmd(a),
     }
 }

@@ -8,14 +8,24 @@
 //!
 //! Every returned solution reproduces the target to [`IkSettings::tol_residual`]; a
 //! least-squares "closest" configuration is never returned as a solution.
+//!
+//! # Entry points
+//! - [`solve`]: the distinct solutions of a target, wrapped to `(-pi, pi]`, each with `det J`,
+//!   its sign, `mu` and the residual.
+//! - [`with_copies`]: the joint-limit copies `q + 2 pi k` of those solutions (paper Sec. II-B).
+//! - [`candidates_q0`], [`candidate_pairs`]: the candidate sets of paper eqs. (2) and (3).
 
 pub mod general6r;
 pub mod newton;
 pub mod three_r;
 
-use crate::math::Frame;
+use crate::kinematics;
+use crate::math::{torus_distance, wrap_to_pi, Frame};
+use crate::robot::{Robot, Task};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+use thiserror::Error;
 
 /// Settings of the IK solvers.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
@@ -32,11 +42,26 @@ pub struct IkSettings {
 
 impl Default for IkSettings {
     fn default() -> Self {
-        IkSettings {
-            tol_residual: 1e-10,
-            tol_dedupe: 1e-6,
-            max_polish_iter: 30,
+        IkSettings { tol_residual: 1e-10, tol_dedupe: 1e-6, max_polish_iter: 30 }
+    }
+}
+
+impl IkSettings {
+    /// Check the settings: tolerances finite and positive.
+    pub fn validate(&self) -> Result<(), IkError> {
+        if !(self.tol_residual.is_finite() && self.tol_residual > 0.0) {
+            return Err(IkError::Settings(format!(
+                "tol_residual must be finite and > 0, got {}",
+                self.tol_residual
+            )));
         }
+        if !(self.tol_dedupe.is_finite() && self.tol_dedupe > 0.0) {
+            return Err(IkError::Settings(format!(
+                "tol_dedupe must be finite and > 0, got {}",
+                self.tol_dedupe
+            )));
+        }
+        Ok(())
     }
 }
 
@@ -47,4 +72,531 @@ pub enum Target {
     Position(Vector3<f64>),
     /// A tool pose, for pose tasks.
     Pose(Frame),
+}
+
+impl Target {
+    /// The target of the robot's task reached by the configuration `q` (rad): its tool
+    /// position for position tasks, its tool pose for pose tasks.
+    pub fn from_q(robot: &Robot, q: &[f64]) -> Target {
+        let tool = kinematics::fk(robot, q);
+        match robot.task {
+            Task::Position => Target::Position(tool.pos),
+            Task::Pose => Target::Pose(tool),
+        }
+    }
+
+    /// `"position"` or `"pose"`.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Target::Position(_) => "position",
+            Target::Pose(_) => "pose",
+        }
+    }
+
+    /// Whether every number of the target is finite.
+    pub fn is_finite(&self) -> bool {
+        match self {
+            Target::Position(p) => p.iter().all(|x| x.is_finite()),
+            Target::Pose(f) => f.pos.iter().all(|x| x.is_finite()) && f.rot.iter().all(|x| x.is_finite()),
+        }
+    }
+}
+
+/// Misuse of the IK: wrong target kind, non-finite input, unsupported robot, bad settings.
+/// An unreachable target is not an error (see [`IkResult::reason`]).
+#[derive(Debug, Error, Clone, PartialEq)]
+#[non_exhaustive]
+pub enum IkError {
+    /// The target kind does not fit the robot's task.
+    #[error("robot `{robot}` has a {task} task and needs a {expected} target, got a {got} target")]
+    WrongTarget {
+        /// Robot name.
+        robot: String,
+        /// The robot's task (`position` or `pose`).
+        task: &'static str,
+        /// The target kind the task needs.
+        expected: &'static str,
+        /// The target kind given.
+        got: &'static str,
+    },
+    /// A NaN or infinite number in the input.
+    #[error("non-finite number in the {what}")]
+    NonFinite {
+        /// Which input (`target`, `q0`).
+        what: &'static str,
+    },
+    /// The rotation of a pose target is not a rotation matrix.
+    #[error(
+        "the target rotation is not orthonormal with det +1 (|R^T R - I| = {orth_err:.3e}, det = {det:.6})"
+    )]
+    NotARotation {
+        /// Frobenius norm of `R^T R - I`.
+        orth_err: f64,
+        /// Determinant of `R`.
+        det: f64,
+    },
+    /// The robot is neither a 3-joint position robot nor a 6-joint pose robot.
+    #[error("robot `{robot}` ({dof} joints, {task} task) is not supported: the IK needs 3 joints for a position task or 6 for a pose task")]
+    Unsupported {
+        /// Robot name.
+        robot: String,
+        /// Number of joints.
+        dof: usize,
+        /// Task.
+        task: &'static str,
+    },
+    /// A configuration of the wrong length.
+    #[error("configuration has {got} values, robot `{robot}` has {dof} joints")]
+    SizeMismatch {
+        /// Robot name.
+        robot: String,
+        /// Joints of the robot.
+        dof: usize,
+        /// Values given.
+        got: usize,
+    },
+    /// `q0` is exactly singular, so `sign(det J(q0))` is undefined.
+    #[error("q0 is singular (det J = 0): the sign of det J is undefined")]
+    SingularStart,
+    /// Invalid settings.
+    #[error("invalid IK settings: {0}")]
+    Settings(String),
+}
+
+/// One inverse-kinematic solution with its kinematic labels.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct IkSolution {
+    /// Joint values (rad). Wrapped to `(-pi, pi]` for the solutions of [`solve`]; a copy
+    /// `q + 2 pi k` for the copies of [`with_copies`].
+    pub q: Vec<f64>,
+    /// Residual of the target (m for position, max of m and rad for pose; see
+    /// [`newton::residual`]).
+    pub residual: f64,
+    /// `det J` (m^3; `Jv` for position tasks, the 6x6 `J` for pose tasks).
+    pub det_j: f64,
+    /// `sign(det J)`: +1, -1, or 0 when exactly singular.
+    pub sign: i8,
+    /// Manipulability `mu = |det(D J)|` (paper eq. 6).
+    pub mu: f64,
+    /// For a copy made by [`with_copies`]: the index of the solution it copies in the slice
+    /// given to [`with_copies`] (the [`IkResult::solutions`] index). `None` for the solutions
+    /// themselves.
+    pub copies_of: Option<usize>,
+    /// Whether `q` lies inside the robot's joint limits.
+    pub within_limits: bool,
+}
+
+impl IkSolution {
+    /// Label a configuration `q` (rad) for `target`: residual, `det J`, sign, `mu`, limits.
+    pub fn new(robot: &Robot, target: &Target, q: Vec<f64>) -> IkSolution {
+        let ev = kinematics::evaluate(robot, &q);
+        let residual = match target {
+            Target::Position(p) => (ev.tool.pos - p).norm(),
+            Target::Pose(f) => {
+                let (dp, da) = ev.tool.distance(f);
+                dp.max(da)
+            }
+        };
+        let within_limits = robot.within_limits(&q);
+        IkSolution {
+            residual,
+            det_j: ev.det_j,
+            sign: sign_of(ev.det_j),
+            mu: ev.mu,
+            copies_of: None,
+            within_limits,
+            q,
+        }
+    }
+}
+
+fn sign_of(x: f64) -> i8 {
+    if x > 0.0 {
+        1
+    } else if x < 0.0 {
+        -1
+    } else {
+        0
+    }
+}
+
+/// The solutions of one target.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct IkResult {
+    /// Distinct solutions (mod 2 pi at [`IkSettings::tol_dedupe`]), wrapped to `(-pi, pi]`,
+    /// sorted lexicographically by `q`, each with residual at most [`IkSettings::tol_residual`].
+    pub solutions: Vec<IkSolution>,
+    /// Why the list is empty (`unreachable: ...`), or that a joint is free and the target has
+    /// infinitely many solutions (`self-motion: ...`, the list then holds representatives).
+    pub reason: Option<String>,
+}
+
+fn task_name(t: Task) -> &'static str {
+    match t {
+        Task::Position => "position",
+        Task::Pose => "pose",
+    }
+}
+
+/// Check the target against the robot: finite, of the task's kind, a proper rotation.
+fn check_target(robot: &Robot, target: &Target) -> Result<(), IkError> {
+    if !target.is_finite() {
+        return Err(IkError::NonFinite { what: "target" });
+    }
+    let expected = task_name(robot.task);
+    if expected != target.kind() {
+        return Err(IkError::WrongTarget {
+            robot: robot.name.clone(),
+            task: expected,
+            expected,
+            got: target.kind(),
+        });
+    }
+    if let Target::Pose(f) = target {
+        let orth_err = (f.rot.transpose() * f.rot - nalgebra::Matrix3::identity()).norm();
+        let det = f.rot.determinant();
+        if orth_err > 1e-6 || det <= 0.0 {
+            return Err(IkError::NotARotation { orth_err, det });
+        }
+    }
+    Ok(())
+}
+
+/// Every inverse-kinematic solution of `target`.
+///
+/// # Behavior
+/// Dispatches on the task: 3-joint position robots use [`three_r::solve_3r`], 6-joint pose
+/// robots [`general6r::solve_general_6r`]. Solutions are wrapped to `(-pi, pi]`, deduplicated
+/// on the torus at `settings.tol_dedupe`, and labelled with `det J`, its sign, `mu` and the
+/// residual. Joint limits are not applied here: see [`with_copies`].
+///
+/// # Errors
+/// [`IkError`] for a target of the wrong kind, a non-finite target, a pose whose rotation is not
+/// orthonormal, an unsupported robot, or invalid settings. An unreachable target is not an
+/// error: the result is empty with a `reason`.
+///
+/// # Example
+/// ```
+/// use cuspidal::ik::{solve, IkSettings, Target};
+/// let r = cuspidal::robot::bundled("orth3r").unwrap();
+/// let t = Target::from_q(&r, &[0.3, -1.2, 2.0]);
+/// let res = solve(&r, &t, &IkSettings::default()).unwrap();
+/// assert!(res.solutions.iter().all(|s| s.residual <= 1e-10));
+/// assert!(res.solutions.len() == 2 || res.solutions.len() == 4);
+/// ```
+pub fn solve(robot: &Robot, target: &Target, settings: &IkSettings) -> Result<IkResult, IkError> {
+    settings.validate()?;
+    check_target(robot, target)?;
+    let mut reason = None;
+    let raw: Vec<Vec<f64>> = match (robot.task, robot.dof(), target) {
+        (Task::Position, 3, Target::Position(p)) => {
+            let s = three_r::solve_3r(robot, p, settings);
+            reason = match s.note {
+                None => None,
+                Some(three_r::Note::Unreachable) => {
+                    Some("unreachable: no real solution, the target is outside the workspace".to_string())
+                }
+                Some(three_r::Note::SelfMotion(m)) => Some(format!("self-motion: {m}")),
+            };
+            s.q.iter().map(|q| q.to_vec()).collect()
+        }
+        (Task::Pose, 6, Target::Pose(f)) => {
+            solve_6r(robot, f, settings).into_iter().map(|q| q.to_vec()).collect()
+        }
+        _ => {
+            return Err(IkError::Unsupported {
+                robot: robot.name.clone(),
+                dof: robot.dof(),
+                task: task_name(robot.task),
+            })
+        }
+    };
+    let mut sols: Vec<IkSolution> = Vec::with_capacity(raw.len());
+    for mut q in raw {
+        q.iter_mut().for_each(|x| *x = wrap_to_pi(*x));
+        if sols.iter().any(|s| torus_distance(&s.q, &q) <= settings.tol_dedupe) {
+            continue;
+        }
+        let s = IkSolution::new(robot, target, q);
+        if s.residual <= settings.tol_residual {
+            sols.push(s);
+        }
+    }
+    sols.sort_by(|a, b| {
+        a.q.iter()
+            .zip(&b.q)
+            .map(|(x, y)| x.total_cmp(y))
+            .find(|o| o.is_ne())
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    if sols.is_empty() && reason.is_none() {
+        reason = Some("unreachable: no solution with residual within tolerance".to_string());
+    }
+    Ok(IkResult { solutions: sols, reason })
+}
+
+/// The 6R dispatch.
+fn solve_6r(robot: &Robot, target: &Frame, settings: &IkSettings) -> Vec<[f64; 6]> {
+    general6r::solve_general_6r(robot, target, settings)
+}
+
+/// The values `q + 2 pi k` (rad) of one joint inside its limits; only `q` itself for
+/// continuous joints. Sorted increasingly.
+fn joint_copies(robot: &Robot, i: usize, q: f64) -> Vec<f64> {
+    let l = &robot.joints[i].limits;
+    if l.continuous {
+        return vec![q];
+    }
+    let two_pi = 2.0 * PI;
+    let k_lo = ((l.q_min - q) / two_pi).ceil() as i64;
+    let k_hi = ((l.q_max - q) / two_pi).floor() as i64;
+    (k_lo..=k_hi).map(|k| q + two_pi * k as f64).filter(|x| l.contains(*x)).collect()
+}
+
+/// Joint-limit copies of IK solutions (paper Sec. II-B).
+///
+/// # Behavior
+/// The output starts with every input solution, unchanged (index `i` is input `i`, `copies_of =
+/// None`, `within_limits` recomputed). Then, for each input solution `i` in order, every
+/// configuration `q + 2 pi k` (`k` an integer vector, not all zero) whose joints all lie inside
+/// the limits, in lexicographic order of the joint values, with `copies_of = Some(i)`. Limits may
+/// span more than `2 pi` (e.g. `+-2 pi`, two or three values per joint); a continuous joint keeps
+/// its wrapped value only. `det J`, its sign, `mu` and the residual are those of the solution
+/// copied (`det J` is `2 pi`-periodic in every joint).
+///
+/// So the configurations inside the limits are the output entries with `within_limits`; an input
+/// solution outside the limits (e.g. `q2 = -1` for limits `[0.82, 5.46]`) stays at its index with
+/// `within_limits = false`, and its copy inside (`q2 = -1 + 2 pi`) follows.
+pub fn with_copies(robot: &Robot, sols: &[IkSolution]) -> Vec<IkSolution> {
+    let n = robot.dof();
+    let mut out: Vec<IkSolution> = sols
+        .iter()
+        .map(|s| IkSolution { copies_of: None, within_limits: robot.within_limits(&s.q), ..s.clone() })
+        .collect();
+    for (i, s) in sols.iter().enumerate() {
+        if s.q.len() != n {
+            continue;
+        }
+        let per: Vec<Vec<f64>> = (0..n).map(|j| joint_copies(robot, j, s.q[j])).collect();
+        if per.iter().any(|v| v.is_empty()) {
+            continue;
+        }
+        let mut idx = vec![0usize; n];
+        loop {
+            let q: Vec<f64> = (0..n).map(|j| per[j][idx[j]]).collect();
+            if q.iter().zip(&s.q).any(|(a, b)| a != b) {
+                out.push(IkSolution { q, copies_of: Some(i), within_limits: true, ..s.clone() });
+            }
+            // Odometer over the per-joint lists, last joint fastest.
+            let mut j = n;
+            loop {
+                if j == 0 {
+                    break;
+                }
+                j -= 1;
+                idx[j] += 1;
+                if idx[j] < per[j].len() {
+                    break;
+                }
+                idx[j] = 0;
+                if j == 0 {
+                    j = usize::MAX;
+                    break;
+                }
+            }
+            if j == usize::MAX {
+                break;
+            }
+        }
+    }
+    out
+}
+
+/// The configurations of `target` inside the joint limits, copies included, each with the
+/// index (in `solve()`) of the solution it is or copies.
+fn admissible(
+    robot: &Robot,
+    target: &Target,
+    settings: &IkSettings,
+) -> Result<Vec<(usize, IkSolution)>, IkError> {
+    let res = solve(robot, target, settings)?;
+    Ok(with_copies(robot, &res.solutions)
+        .into_iter()
+        .enumerate()
+        .map(|(k, s)| (s.copies_of.unwrap_or(k), s))
+        .filter(|(_, s)| s.within_limits)
+        .collect())
+}
+
+/// The candidate set `R(q0, z)` of paper eq. (2): every solution of `target` (copies `q + 2 pi
+/// k` included, see [`with_copies`]) inside the joint limits whose `sign(det J)` equals
+/// `sign(det J(q0))`.
+///
+/// Uses [`IkSettings::default`]. `q0` itself (or a copy of it) is in the set when it is a
+/// solution of `target`; callers looking for an assembly-mode change drop it.
+///
+/// # Errors
+/// Those of [`solve`], [`IkError::SizeMismatch`] / [`IkError::NonFinite`] for a bad `q0`, and
+/// [`IkError::SingularStart`] when `det J(q0) = 0` exactly.
+pub fn candidates_q0(robot: &Robot, q0: &[f64], target: &Target) -> Result<Vec<IkSolution>, IkError> {
+    if q0.len() != robot.dof() {
+        return Err(IkError::SizeMismatch { robot: robot.name.clone(), dof: robot.dof(), got: q0.len() });
+    }
+    if q0.iter().any(|x| !x.is_finite()) {
+        return Err(IkError::NonFinite { what: "q0" });
+    }
+    let s0 = sign_of(kinematics::det_j(robot, q0));
+    if s0 == 0 {
+        return Err(IkError::SingularStart);
+    }
+    let all = admissible(robot, target, &IkSettings::default())?;
+    Ok(all.into_iter().map(|(_, s)| s).filter(|s| s.sign == s0).collect())
+}
+
+/// The set of candidate pairs `R(z0, zT)` of paper eq. (3): every `(q0, qT)` with `q0` a
+/// solution of `z0` and `qT` a solution of `zT`, both inside the joint limits (copies
+/// included, see [`with_copies`]), with equal nonzero `sign(det J)`.
+///
+/// # Order and the unordered convention
+/// Pairs are listed with `q0` in the order of `with_copies(solve(z0))` (restricted to the limits)
+/// and `qT` in the order of `with_copies(solve(zT))`. When `z0 == zT` (an assembly-mode change;
+/// positions and rotations equal to 1e-12 m / rad) the set is treated as unordered, as in the
+/// paper's Algorithm 1: each unordered pair `{a, b}` is listed once, as `(a, b)` with `a` before
+/// `b` in that order; pairs of a configuration with itself or with one of its own copies (the
+/// same solution mod 2 pi, which is no change of assembly mode) are left out.
+///
+/// Uses [`IkSettings::default`].
+///
+/// # Errors
+/// Those of [`solve`] for either target.
+pub fn candidate_pairs(
+    robot: &Robot,
+    z0: &Target,
+    z_t: &Target,
+) -> Result<Vec<(IkSolution, IkSolution)>, IkError> {
+    let settings = IkSettings::default();
+    let a = admissible(robot, z0, &settings)?;
+    let same = same_target(z0, z_t);
+    let b = if same { a.clone() } else { admissible(robot, z_t, &settings)? };
+    let mut out = Vec::new();
+    for (i, (ka, s)) in a.iter().enumerate() {
+        if s.sign == 0 {
+            continue;
+        }
+        let start = if same { i + 1 } else { 0 };
+        for (kb, t) in b.iter().skip(start) {
+            if t.sign != s.sign || (same && ka == kb) {
+                continue;
+            }
+            out.push((s.clone(), t.clone()));
+        }
+    }
+    Ok(out)
+}
+
+/// Whether two targets are the same (1e-12 m / rad).
+fn same_target(a: &Target, b: &Target) -> bool {
+    const TOL: f64 = 1e-12;
+    match (a, b) {
+        (Target::Position(p), Target::Position(q)) => (p - q).norm() <= TOL,
+        (Target::Pose(f), Target::Pose(g)) => {
+            let (dp, da) = f.distance(g);
+            dp <= TOL && da <= TOL
+        }
+        _ => false,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::robot::bundled;
+
+    #[test]
+    fn errors_are_typed() {
+        let r = bundled("orth3r").unwrap();
+        let s = IkSettings::default();
+        let e = solve(&r, &Target::Pose(Frame::identity()), &s).unwrap_err();
+        assert!(matches!(e, IkError::WrongTarget { .. }), "{e}");
+        let e = solve(&r, &Target::Position(Vector3::new(f64::NAN, 0.0, 0.0)), &s).unwrap_err();
+        assert_eq!(e, IkError::NonFinite { what: "target" });
+        let bad = IkSettings { tol_residual: -1.0, ..IkSettings::default() };
+        assert!(matches!(solve(&r, &Target::Position(Vector3::zeros()), &bad), Err(IkError::Settings(_))));
+        let c = bundled("crx10ial").unwrap();
+        let e = solve(&c, &Target::Position(Vector3::zeros()), &s).unwrap_err();
+        assert!(matches!(e, IkError::WrongTarget { .. }));
+        let mut f = Frame::identity();
+        f.rot[(0, 0)] = 2.0;
+        assert!(matches!(solve(&c, &Target::Pose(f), &s), Err(IkError::NotARotation { .. })));
+        assert!(matches!(
+            candidates_q0(&r, &[0.0, 0.1], &Target::Position(Vector3::zeros())),
+            Err(IkError::SizeMismatch { .. })
+        ));
+    }
+
+    #[test]
+    fn unreachable_is_empty_with_reason() {
+        let r = bundled("orth3r").unwrap();
+        let res = solve(&r, &Target::Position(Vector3::new(10.0, 0.0, 0.0)), &IkSettings::default()).unwrap();
+        assert!(res.solutions.is_empty());
+        assert!(res.reason.unwrap().starts_with("unreachable"));
+    }
+
+    #[test]
+    fn copies_inside_limits() {
+        // orth3r: limits [-2 pi, 2 pi] on every joint, so each wrapped solution has exactly
+        // 2^3 configurations inside (one extra value per joint), i.e. 7 copies.
+        let r = bundled("orth3r").unwrap();
+        let t = Target::from_q(&r, &[0.3, -1.2, 2.0]);
+        let res = solve(&r, &t, &IkSettings::default()).unwrap();
+        let m = res.solutions.len();
+        let all = with_copies(&r, &res.solutions);
+        assert_eq!(all.len(), 8 * m);
+        for (i, s) in all.iter().enumerate() {
+            assert!(s.within_limits);
+            match s.copies_of {
+                None => assert!(i < m && s.q == res.solutions[i].q),
+                Some(k) => {
+                    assert!(i >= m);
+                    assert!(torus_distance(&s.q, &res.solutions[k].q) < 1e-12);
+                    assert_eq!(s.sign, res.solutions[k].sign);
+                }
+            }
+        }
+        // Copies are distinct configurations.
+        for i in 0..all.len() {
+            for j in 0..i {
+                assert!(all[i].q.iter().zip(&all[j].q).any(|(a, b)| (a - b).abs() > 1.0));
+            }
+        }
+    }
+
+    #[test]
+    fn copies_respect_narrow_and_continuous_limits() {
+        let mut r = bundled("orth3r").unwrap();
+        // Joint 1 continuous, joint 2 in [0.82, 5.46] (Jaco-like), joint 3 in [-pi, pi].
+        r.joints[0].limits.continuous = true;
+        r.joints[0].limits.q_min = f64::NEG_INFINITY;
+        r.joints[0].limits.q_max = f64::INFINITY;
+        r.joints[1].limits.q_min = 0.82;
+        r.joints[1].limits.q_max = 5.46;
+        r.joints[2].limits.q_min = -PI;
+        r.joints[2].limits.q_max = PI;
+        let sol = IkSolution {
+            q: vec![0.5, -1.0, 2.0],
+            residual: 0.0,
+            det_j: 1.0,
+            sign: 1,
+            mu: 1.0,
+            copies_of: None,
+            within_limits: false,
+        };
+        let all = with_copies(&r, std::slice::from_ref(&sol));
+        assert_eq!(all.len(), 2);
+        assert!(!all[0].within_limits);
+        assert_eq!(all[1].copies_of, Some(0));
+        assert!((all[1].q[1] - (-1.0 + 2.0 * PI)).abs() < 1e-15);
+        assert_eq!(all[1].q[0], 0.5);
+        assert_eq!(all[1].q[2], 2.0);
+    }
 }

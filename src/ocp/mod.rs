@@ -1,1 +1,285 @@
-//! The time-optimal multiple-shooting OCP (being written).
+//! The time-optimal multiple-shooting OCP (paper eq. 7) between two configurations.
+//!
+//! - [`settings`]: [`OcpSettings`], every parameter with its default, loadable from TOML.
+//! - [`transcription`]: variables, objective, constraints (dynamics, torque, singularity at
+//!   the nodes and at interior points of each interval), Jacobians and the PSD Hessian.
+//! - [`sqp`]: the Sl1QP trust-region SQP over clarabel QPs.
+//! - [`guess`]: the jerk-limited time scaling of the aspect path (initial guess).
+//! - [`verify`]: dense exact re-integration and the check of every constraint between nodes.
+//!
+//! [`solve_pair`] runs the whole chain and reports an [`OcpStatus`]; `Err` only for misuse
+//! (wrong lengths, non-finite values, invalid settings).
+//!
+//! # Example
+//! ```no_run
+//! use cuspidal::ocp::{solve_pair, Connection, OcpSettings, OcpStatus};
+//! let robot = cuspidal::robot::load("orth3r").unwrap();
+//! let r = solve_pair(&robot, &[0.0, -1.0, 1.0], &[0.5, -0.8, 1.3], Connection::Straight, &OcpSettings::default()).unwrap();
+//! assert_eq!(r.status, OcpStatus::Optimal);
+//! assert!(r.verification.unwrap().passed);
+//! ```
+
+pub mod guess;
+pub mod settings;
+pub mod sqp;
+pub mod transcription;
+pub mod verify;
+
+pub use settings::{OcpSettings, SettingsError};
+pub use sqp::{SqpStatus, Violated};
+pub use transcription::{BoundaryViolation, Family, Problem};
+pub use verify::{Sample, Trajectory, Verification};
+
+use serde::Serialize;
+use std::time::Instant;
+use thiserror::Error;
+
+/// Misuse of the OCP entry points.
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum OcpError {
+    /// A configuration has the wrong number of entries.
+    #[error("{what}: robot has {expected} joints, got {got} values")]
+    Size {
+        /// Which input.
+        what: &'static str,
+        /// Robot dof.
+        expected: usize,
+        /// Given length.
+        got: usize,
+    },
+    /// A value is not finite.
+    #[error("{what}: entry {index} is not finite")]
+    NotFinite {
+        /// Which input.
+        what: &'static str,
+        /// Index.
+        index: usize,
+    },
+    /// A boundary configuration lies outside the joint limits.
+    #[error("{what}: joint {joint} = {value} rad is outside its limits [{lo}, {hi}]")]
+    OutOfLimits {
+        /// Which input.
+        what: &'static str,
+        /// Joint index.
+        joint: usize,
+        /// Value (rad).
+        value: f64,
+        /// Lower limit.
+        lo: f64,
+        /// Upper limit.
+        hi: f64,
+    },
+    /// Invalid settings.
+    #[error(transparent)]
+    Settings(#[from] SettingsError),
+}
+
+/// How the pair is connected according to the aspect map (the caller's knowledge).
+#[derive(Clone, Copy, Debug)]
+pub enum Connection<'p> {
+    /// A polyline of configurations from `q0` to `qT` inside one aspect component.
+    Path(&'p [Vec<f64>]),
+    /// No aspect information: seed with the straight line (the paper's setting).
+    Straight,
+    /// The aspect map says the pair lies in different components: nothing is solved.
+    NotConnected,
+}
+
+/// Final status of one OCP.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OcpStatus {
+    /// Converged and verified.
+    Optimal,
+    /// The problem (or its boundary) violates constraints that the solver cannot remove.
+    Infeasible,
+    /// The SQP iteration limit was reached.
+    MaxIter,
+    /// The QP solver failed.
+    NumericalError,
+    /// The caller's aspect map puts the pair in different components; not solved.
+    NotConnected,
+    /// The SQP converged but the dense re-integration violates a constraint.
+    VerificationFailed,
+}
+
+impl OcpStatus {
+    /// The lowercase name used in JSON.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            OcpStatus::Optimal => "optimal",
+            OcpStatus::Infeasible => "infeasible",
+            OcpStatus::MaxIter => "max_iter",
+            OcpStatus::NumericalError => "numerical_error",
+            OcpStatus::NotConnected => "not_connected",
+            OcpStatus::VerificationFailed => "verification_failed",
+        }
+    }
+}
+
+/// Everything one OCP solve reports.
+#[derive(Clone, Debug, Serialize)]
+pub struct OcpResult {
+    /// Final status.
+    pub status: OcpStatus,
+    /// Duration `T` of the final iterate (s); `None` when nothing was solved.
+    #[serde(rename = "T")]
+    pub t: Option<f64>,
+    /// Duration of the initial guess (s).
+    pub t_guess: Option<f64>,
+    /// Objective `T + k_j h sum |u|^2` of the final iterate.
+    pub objective: Option<f64>,
+    /// SQP iterations (QP solves).
+    pub iterations: usize,
+    /// Accepted SQP steps.
+    pub accepted_steps: usize,
+    /// Wall time of the solve, guess and verification included (ms).
+    pub solve_ms: f64,
+    /// Time inside clarabel (ms).
+    pub qp_ms: f64,
+    /// Largest scaled constraint violation of the final iterate.
+    pub max_violation: Option<f64>,
+    /// Constraint families violated at the final iterate (for `infeasible`: which and where).
+    pub violated: Vec<Violated>,
+    /// Violated constraints at the boundary nodes (constants of the problem).
+    pub boundary: Vec<BoundaryViolation>,
+    /// Dense verification of the final iterate (present whenever a trajectory exists).
+    pub verification: Option<Verification>,
+    /// The trajectory (final iterate).
+    #[serde(skip)]
+    pub trajectory: Option<Trajectory>,
+    /// Whether one clarabel solver object was reused for every QP.
+    pub qp_solver_reused: bool,
+}
+
+impl OcpResult {
+    fn empty(status: OcpStatus) -> Self {
+        OcpResult {
+            status,
+            t: None,
+            t_guess: None,
+            objective: None,
+            iterations: 0,
+            accepted_steps: 0,
+            solve_ms: 0.0,
+            qp_ms: 0.0,
+            max_violation: None,
+            violated: Vec::new(),
+            boundary: Vec::new(),
+            verification: None,
+            trajectory: None,
+            qp_solver_reused: true,
+        }
+    }
+}
+
+fn check_q(robot: &crate::robot::Robot, q: &[f64], what: &'static str) -> Result<(), OcpError> {
+    if q.len() != robot.dof() {
+        return Err(OcpError::Size { what, expected: robot.dof(), got: q.len() });
+    }
+    for (i, (&v, j)) in q.iter().zip(&robot.joints).enumerate() {
+        if !v.is_finite() {
+            return Err(OcpError::NotFinite { what, index: i });
+        }
+        if !j.limits.contains(v) {
+            return Err(OcpError::OutOfLimits {
+                what,
+                joint: i,
+                value: v,
+                lo: j.limits.q_min,
+                hi: j.limits.q_max,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Build the transcription of `settings` for the pair and its initial guess `z0`.
+pub fn build<'a>(
+    robot: &'a crate::robot::Robot,
+    q0: &[f64],
+    qt: &[f64],
+    path: Option<&[Vec<f64>]>,
+    s: &OcpSettings,
+) -> (Problem<'a>, Vec<f64>) {
+    let mut p = Problem::new(robot, q0, qt, s.nodes, s.interior_points, s.eps, s.k_jerk, s.h_min, s.h_max);
+    let straight = [q0.to_vec(), qt.to_vec()];
+    let poly: &[Vec<f64>] = path.unwrap_or(&straight);
+    let z0 = guess::initial_guess(&p, poly);
+    p.h_ref = p.h(&z0);
+    (p, z0)
+}
+
+/// Solve the time-optimal OCP from `q0` to `qt` (rad) at rest, seeded by `conn`, and verify it.
+///
+/// # Returns
+/// An [`OcpResult`]: `not_connected` without solving for [`Connection::NotConnected`];
+/// `infeasible` without solving when a boundary node violates its torque or singularity
+/// constraint (then `boundary` says which), or when the SQP ends at a local minimiser of the
+/// violation (then `violated` lists families and nodes); `optimal` only when the dense
+/// verification passes, else `verification_failed`.
+pub fn solve_pair(
+    robot: &crate::robot::Robot,
+    q0: &[f64],
+    qt: &[f64],
+    conn: Connection<'_>,
+    s: &OcpSettings,
+) -> Result<OcpResult, OcpError> {
+    s.validate()?;
+    check_q(robot, q0, "q0")?;
+    check_q(robot, qt, "qT")?;
+    let path = match conn {
+        Connection::NotConnected => return Ok(OcpResult::empty(OcpStatus::NotConnected)),
+        Connection::Path(p) => {
+            for (k, q) in p.iter().enumerate() {
+                let _ = k;
+                if q.len() != robot.dof() {
+                    return Err(OcpError::Size { what: "path", expected: robot.dof(), got: q.len() });
+                }
+                if let Some(i) = q.iter().position(|v| !v.is_finite()) {
+                    return Err(OcpError::NotFinite { what: "path", index: i });
+                }
+            }
+            Some(p)
+        }
+        Connection::Straight => None,
+    };
+    let t0 = Instant::now();
+    let (p, z0) = build(robot, q0, qt, path, s);
+    let t_guess = p.h(&z0) * p.nint as f64;
+    let boundary = p.check_boundary();
+    if !boundary.is_empty() {
+        let mut r = OcpResult::empty(OcpStatus::Infeasible);
+        r.boundary = boundary;
+        r.t_guess = Some(t_guess);
+        r.solve_ms = t0.elapsed().as_secs_f64() * 1e3;
+        return Ok(r);
+    }
+    let out = sqp::solve(&p, z0, s);
+    let traj = Trajectory::from_z(&p, &out.z);
+    let ver = verify::verify(&p, &traj, s);
+    let status = match out.status {
+        SqpStatus::Optimal if ver.passed => OcpStatus::Optimal,
+        SqpStatus::Optimal => OcpStatus::VerificationFailed,
+        SqpStatus::Infeasible => OcpStatus::Infeasible,
+        SqpStatus::MaxIter => OcpStatus::MaxIter,
+        SqpStatus::NumericalError => OcpStatus::NumericalError,
+    };
+    Ok(OcpResult {
+        status,
+        t: Some(traj.duration()),
+        t_guess: Some(t_guess),
+        objective: Some(out.objective),
+        iterations: out.iterations,
+        accepted_steps: out.accepted,
+        solve_ms: t0.elapsed().as_secs_f64() * 1e3,
+        qp_ms: out.qp_ms,
+        max_violation: Some(out.max_violation),
+        violated: out.violated,
+        boundary,
+        verification: Some(ver),
+        trajectory: Some(traj),
+        qp_solver_reused: out.solver_reused,
+    })
+}

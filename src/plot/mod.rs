@@ -1,1 +1,163 @@
-//! PNG figures with an embedded font (no system fontconfig) (being written).
+//! PNG figures, drawn with plotters into a bitmap and written atomically.
+//!
+//! The font is DejaVu Sans, embedded in the binary (`assets/DejaVuSans.ttf`) and registered
+//! once as `"sans-serif"` ([`ensure_font`]); no system font lookup (fontconfig) is needed.
+//! Every PNG is drawn into a temporary file next to the target and renamed over it, so a crash
+//! never leaves a half-written figure ([`write_png`]).
+//!
+//! - [`figures::aspect_map`]: joint-space aspect map (paper Figs. 1a, 3a): components coloured,
+//!   singular curves, IKS and paths.
+//! - [`figures::workspace`]: `(rho, z)` workspace section (paper Figs. 1b, 3b): regions coloured
+//!   by their number of IKS, critical-value curves.
+
+pub mod figures;
+pub mod trajectory;
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::Path;
+use std::sync::OnceLock;
+
+/// The embedded font (DejaVu Sans, Bitstream Vera / DejaVu license).
+pub const FONT_BYTES: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
+
+/// Errors while drawing or writing a figure.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum PlotError {
+    /// The embedded font could not be registered.
+    #[error("the embedded font could not be registered")]
+    Font,
+    /// Drawing failed.
+    #[error("drawing `{file}` failed: {msg}")]
+    Draw {
+        /// Target file.
+        file: String,
+        /// plotters' message.
+        msg: String,
+    },
+    /// Writing or renaming failed.
+    #[error("writing `{file}`: {source}")]
+    Io {
+        /// Target file.
+        file: String,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The figure's input is unusable.
+    #[error("bad figure input: {0}")]
+    Input(String),
+}
+
+static FONT_OK: OnceLock<bool> = OnceLock::new();
+
+/// Register the embedded font as `"sans-serif"` (once per process).
+pub fn ensure_font() -> Result<(), PlotError> {
+    let ok = *FONT_OK.get_or_init(|| {
+        plotters::style::register_font("sans-serif", FontStyle::Normal, FONT_BYTES).is_ok()
+            && plotters::style::register_font("sans-serif", FontStyle::Bold, FONT_BYTES).is_ok()
+    });
+    if ok {
+        Ok(())
+    } else {
+        Err(PlotError::Font)
+    }
+}
+
+/// Draw a `w x h` PNG with `draw` and write it to `path` atomically (temporary file in the same
+/// directory, then rename). Creates the parent directory.
+pub fn write_png<F>(path: &Path, w: u32, h: u32, draw: F) -> Result<(), PlotError>
+where
+    F: FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> Result<(), String>,
+{
+    ensure_font()?;
+    let file = path.display().to_string();
+    let io = |source| PlotError::Io { file: file.clone(), source };
+    if let Some(dir) = path.parent() {
+        if !dir.as_os_str().is_empty() {
+            std::fs::create_dir_all(dir).map_err(io)?;
+        }
+    }
+    let name = path.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "figure".into());
+    // The extension must stay `.png`: the encoder picks the format from it.
+    let tmp = path.with_file_name(format!(".{name}.tmp-{}.png", std::process::id()));
+    let result = (|| {
+        let root = BitMapBackend::new(&tmp, (w, h)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| format!("{e:?}"))?;
+        draw(&root)?;
+        root.present().map_err(|e| format!("{e:?}"))?;
+        Ok::<(), String>(())
+    })();
+    if let Err(msg) = result {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(PlotError::Draw { file, msg });
+    }
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        io(e)
+    })
+}
+
+/// Label for a multiple of `pi/2` (`-2π`, `-3π/2`, ..., `2π`), else a decimal.
+pub fn pi_label(v: f64) -> String {
+    let k = v / (std::f64::consts::PI / 2.0);
+    if (k - k.round()).abs() > 1e-6 {
+        return format!("{v:.2}");
+    }
+    match k.round() as i64 {
+        0 => "0".into(),
+        2 => "π".into(),
+        -2 => "−π".into(),
+        1 => "π/2".into(),
+        -1 => "−π/2".into(),
+        k if k % 2 == 0 => format!("{}{}π", if k < 0 { "−" } else { "" }, (k / 2).abs()),
+        k => format!("{}{}π/2", if k < 0 { "−" } else { "" }, k.abs()),
+    }
+}
+
+/// Tick positions at multiples of `pi/2` covering `[lo, hi]` (at most `max` of them; coarser
+/// multiples of `pi` when there are too many).
+pub fn pi_ticks(lo: f64, hi: f64, max: usize) -> Vec<f64> {
+    let mut step = std::f64::consts::PI / 2.0;
+    loop {
+        let a = (lo / step).ceil() as i64;
+        let b = (hi / step).floor() as i64;
+        if ((b - a + 1) as usize) <= max || step > 100.0 {
+            return (a..=b).map(|k| k as f64 * step).collect();
+        }
+        step *= 2.0;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn labels() {
+        use std::f64::consts::PI;
+        assert_eq!(pi_label(0.0), "0");
+        assert_eq!(pi_label(PI), "π");
+        assert_eq!(pi_label(-PI / 2.0), "−π/2");
+        assert_eq!(pi_label(2.0 * PI), "2π");
+        assert_eq!(pi_label(-3.0 * PI / 2.0), "−3π/2");
+        assert_eq!(pi_ticks(-PI, PI, 9).len(), 5);
+    }
+
+    #[test]
+    fn writes_atomically() {
+        let dir = std::env::temp_dir().join(format!("cuspidal-plot-{}", std::process::id()));
+        let p = dir.join("t.png");
+        write_png(&p, 120, 80, |root| {
+            root.draw(&Text::new("π q2", (10, 10), ("sans-serif", 16).into_font()))
+                .map_err(|e| format!("{e:?}"))?;
+            Ok(())
+        })
+        .unwrap();
+        let bytes = std::fs::read(&p).unwrap();
+        assert_eq!(&bytes[1..4], b"PNG");
+        let left: Vec<_> = std::fs::read_dir(&dir).unwrap().collect();
+        assert_eq!(left.len(), 1, "no temporary file left behind");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -1,0 +1,46 @@
+//! Solve time and SQP iterations of the time-optimal OCP: the 3R pairs at N = 50 and N = 100
+//! and a CRX-10iA/L pair at N = 50 (straight-line seed, default settings otherwise).
+//!
+//! Run: `cargo bench --bench ocp`. Each case also prints `T`, the QP count and the status once.
+//! Issue target (later step): at least twice as fast as CasADi + Ipopt on the same
+//! transcription and machine.
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use cuspidal::ocp::{solve_pair, Connection, OcpSettings};
+
+fn cases() -> Vec<(&'static str, Vec<f64>, Vec<f64>, usize)> {
+    let (a, b) = (vec![0.0, -1.0, 1.0], vec![0.5, -0.8, 1.3]);
+    let (c0, c1) = (vec![0.1, 0.2, -0.3, 0.4, 0.5, 0.6], vec![0.3, 0.0, -0.5, 0.6, 0.8, 0.2]);
+    vec![
+        ("orth3r", a.clone(), b.clone(), 50),
+        ("orth3r", a.clone(), b.clone(), 100),
+        ("nonorth3r", a.clone(), b.clone(), 50),
+        ("nonorth3r", a, b, 100),
+        ("crx10ial", c0, c1, 50),
+    ]
+}
+
+fn bench(c: &mut Criterion) {
+    let mut g = c.benchmark_group("ocp_pair");
+    g.sample_size(10);
+    for (name, q0, qt, n) in cases() {
+        let r = cuspidal::robot::bundled(name).unwrap();
+        let s = OcpSettings { nodes: n, ..OcpSettings::default() };
+        let res = solve_pair(&r, &q0, &qt, Connection::Straight, &s).unwrap();
+        eprintln!(
+            "{name} N={n}: status {} T {:.6} s, {} QPs ({} accepted), {:.1} ms",
+            res.status.as_str(),
+            res.t.unwrap_or(f64::NAN),
+            res.iterations,
+            res.accepted_steps,
+            res.solve_ms
+        );
+        g.bench_function(format!("{name}/N{n}"), |bch| {
+            bch.iter(|| solve_pair(&r, &q0, &qt, Connection::Straight, &s).unwrap())
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -1,0 +1,245 @@
+//! `cuspidal plan pair|ptp|amc`: time-optimal singularity-free trajectories.
+
+use super::common::*;
+use anyhow::{bail, Context, Result};
+use clap::{Args, Subcommand};
+use cuspidal::ocp::{self, Connection, OcpResult, OcpSettings, OcpStatus};
+use cuspidal::plot::trajectory::{jerk_torque, JerkTorqueFigure};
+use cuspidal::robot::Robot;
+use serde_json::json;
+use std::path::Path;
+use std::process::ExitCode;
+
+#[derive(Subcommand, Debug)]
+pub enum PlanCmd {
+    /// One OCP between two configurations (rest to rest), verified by dense re-integration.
+    Pair(PairArgs),
+}
+
+/// Options shared by the planning commands.
+#[derive(Args, Debug, Clone)]
+pub struct OcpOpts {
+    /// OCP settings file (TOML, keys of `OcpSettings`; every key optional).
+    #[arg(long)]
+    pub settings: Option<String>,
+    /// Singularity threshold eps (overrides the settings file).
+    #[arg(long)]
+    pub eps: Option<f64>,
+    /// Number of intervals N (overrides the settings file).
+    #[arg(long)]
+    pub nodes: Option<usize>,
+    /// Interior points per interval for the singularity constraint (overrides the settings).
+    #[arg(long)]
+    pub interior_points: Option<usize>,
+    /// Print one line per SQP iteration to stderr.
+    #[arg(long)]
+    pub verbose: bool,
+    /// Machine-readable output.
+    #[arg(long)]
+    pub json: bool,
+    /// Write summary.json, trajectory.csv and plots into this directory.
+    #[arg(long)]
+    pub out: Option<String>,
+}
+
+#[derive(Args, Debug)]
+pub struct PairArgs {
+    /// Robot file (.toml or .urdf) or bundled name.
+    pub robot: String,
+    /// Start configuration, comma-separated (rad unless --deg).
+    #[arg(long, allow_hyphen_values = true)]
+    pub q0: String,
+    /// Goal configuration, comma-separated (rad unless --deg).
+    #[arg(long = "qT", alias = "qt", allow_hyphen_values = true)]
+    pub qt: String,
+    /// Read angles in degrees.
+    #[arg(long)]
+    pub deg: bool,
+    #[command(flatten)]
+    pub opts: OcpOpts,
+}
+
+pub fn plan(cmd: PlanCmd) -> Result<ExitCode> {
+    match cmd {
+        PlanCmd::Pair(a) => pair(a),
+    }
+}
+
+/// Settings from the file and the overrides.
+pub fn load_settings(o: &OcpOpts) -> Result<OcpSettings> {
+    let mut s = match &o.settings {
+        Some(f) => {
+            let text =
+                std::fs::read_to_string(f).with_context(|| format!("--settings: cannot read `{f}`"))?;
+            OcpSettings::from_toml(&text).with_context(|| format!("--settings `{f}`"))?
+        }
+        None => OcpSettings::default(),
+    };
+    if let Some(e) = o.eps {
+        s.eps = e;
+    }
+    if let Some(n) = o.nodes {
+        s.nodes = n;
+    }
+    if let Some(m) = o.interior_points {
+        s.interior_points = m;
+    }
+    if o.verbose {
+        s.verbose = true;
+    }
+    s.validate()?;
+    Ok(s)
+}
+
+/// JSON summary of one result.
+pub fn result_json(r: &OcpResult) -> serde_json::Value {
+    let mut v = serde_json::to_value(r).unwrap_or(serde_json::Value::Null);
+    if let Some(obj) = v.as_object_mut() {
+        obj.insert("status".into(), json!(r.status.as_str()));
+    }
+    v
+}
+
+fn pair(a: PairArgs) -> Result<ExitCode> {
+    let robot = load_robot(&a.robot)?;
+    let q0 = parse_cfg(&robot, &a.q0, "--q0", a.deg)?;
+    let qt = parse_cfg(&robot, &a.qt, "--qT", a.deg)?;
+    let s = load_settings(&a.opts)?;
+    let r = ocp::solve_pair(&robot, &q0, &qt, Connection::Straight, &s)?;
+    let mut summary = result_json(&r);
+    if let Some(obj) = summary.as_object_mut() {
+        obj.insert("robot".into(), json!(robot.name));
+        obj.insert("q0".into(), json!(q0));
+        obj.insert("qT".into(), json!(qt));
+        obj.insert("settings".into(), serde_json::to_value(&s)?);
+        obj.insert("version".into(), json!(env!("CARGO_PKG_VERSION")));
+    }
+    if let Some(dir) = &a.opts.out {
+        write_outputs(Path::new(dir), &robot, &r, &summary, &s)?;
+    }
+    if a.opts.json {
+        print_json(&summary)?;
+    } else {
+        print_human(&r);
+    }
+    Ok(exit_for(r.status))
+}
+
+fn parse_cfg(robot: &Robot, s: &str, what: &str, deg: bool) -> Result<Vec<f64>> {
+    let q = parse_list(s, what, deg)?;
+    if q.len() != robot.dof() {
+        bail!("{what}: robot `{}` has {} joints, got {} values", robot.name, robot.dof(), q.len());
+    }
+    Ok(q)
+}
+
+/// Exit code: 0 for optimal, 1 for any other status (a job that did not succeed).
+pub fn exit_for(s: OcpStatus) -> ExitCode {
+    if s == OcpStatus::Optimal {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    }
+}
+
+fn print_human(r: &OcpResult) {
+    println!("status      {}", r.status.as_str());
+    if let Some(t) = r.t {
+        println!("T           {t:.6} s (initial guess {:.6} s)", r.t_guess.unwrap_or(f64::NAN));
+    }
+    println!("iterations  {} QPs, {} accepted steps", r.iterations, r.accepted_steps);
+    println!("solve time  {:.1} ms ({:.1} ms in clarabel)", r.solve_ms, r.qp_ms);
+    for b in &r.boundary {
+        println!(
+            "boundary    {:?} at node {} (joint {:?}) violated by {:.3e}",
+            b.family, b.node, b.joint, b.amount
+        );
+    }
+    for v in &r.violated {
+        println!(
+            "violated    {:?}: {} rows, max {:.3e}, at nodes/intervals {:?}",
+            v.family, v.rows, v.max_violation, v.nodes
+        );
+    }
+    if let Some(v) = &r.verification {
+        println!(
+            "verification {} (substeps {}): q {:.2e} rad, qd {:.2e} rad/s, qdd {:.2e} rad/s^2, jerk {:.2e}, torque {:.2e} N m, sing {:.2e}, terminal {:.2e}; min mu {:.4e}, sign kept {}",
+            if v.passed { "passed" } else { "FAILED" },
+            v.substeps,
+            v.q,
+            v.qd,
+            v.qdd,
+            v.jerk,
+            v.torque,
+            v.singularity,
+            v.terminal,
+            v.min_mu,
+            v.sign_kept
+        );
+        if !v.failed.is_empty() {
+            println!("             failed: {}", v.failed.join(", "));
+        }
+    }
+}
+
+/// Write `text` to `path` atomically (temporary name, then rename).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let tmp = path.with_extension(format!(
+        "{}.tmp{}",
+        path.extension().and_then(|e| e.to_str()).unwrap_or(""),
+        std::process::id()
+    ));
+    std::fs::write(&tmp, bytes).with_context(|| format!("cannot write `{}`", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("cannot rename to `{}`", path.display()))?;
+    Ok(())
+}
+
+/// summary.json, trajectory.csv (nodes and fine grid) and the jerk / torque plot.
+pub fn write_outputs(
+    dir: &Path,
+    robot: &Robot,
+    r: &OcpResult,
+    summary: &serde_json::Value,
+    s: &OcpSettings,
+) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("--out: cannot create `{}`", dir.display()))?;
+    write_atomic(&dir.join("summary.json"), serde_json::to_string_pretty(summary)?.as_bytes())?;
+    let Some(traj) = &r.trajectory else { return Ok(()) };
+    let samples = traj.resample(robot, s.verify_substeps);
+    write_atomic(&dir.join("trajectory.csv"), trajectory_csv(robot, &samples).as_bytes())?;
+    let n = robot.dof();
+    let fig = JerkTorqueFigure {
+        title: format!("{}: T = {:.4} s ({})", robot.name, traj.duration(), r.status.as_str()),
+        t: samples.iter().map(|x| x.t).collect(),
+        jerk: (0..n)
+            .map(|i| samples.iter().map(|x| x.jerk[i] / robot.joints[i].limits.jerk_max).collect())
+            .collect(),
+        torque: (0..n)
+            .map(|i| samples.iter().map(|x| x.tau[i] / robot.joints[i].limits.tau_max).collect())
+            .collect(),
+    };
+    jerk_torque(&dir.join("jerk_torque.png"), &fig).context("writing jerk_torque.png")?;
+    Ok(())
+}
+
+/// CSV with a header: `t, node, q_i..., qd_i..., qdd_i..., jerk_i..., tau_i..., det`.
+pub fn trajectory_csv(robot: &Robot, samples: &[ocp::Sample]) -> String {
+    let n = robot.dof();
+    let mut out = String::from("t,node");
+    for pre in ["q", "qd", "qdd", "jerk", "tau"] {
+        for i in 1..=n {
+            out.push_str(&format!(",{pre}{i}"));
+        }
+    }
+    out.push_str(",det\n");
+    for sm in samples {
+        out.push_str(&format!("{:.9},{}", sm.t, u8::from(sm.node)));
+        for v in [&sm.q, &sm.qd, &sm.qdd, &sm.jerk, &sm.tau] {
+            for x in v.iter() {
+                out.push_str(&format!(",{x:.9e}"));
+            }
+        }
+        out.push_str(&format!(",{:.9e}\n", sm.det));
+    }
+    out
+}

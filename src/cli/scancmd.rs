@@ -1,0 +1,263 @@
+//! `cuspidal scan`, `cuspidal sweep` and `cuspidal merge`.
+
+use super::common::*;
+use anyhow::{Context, Result};
+use clap::Args;
+use cuspidal::aspects::Domain;
+use cuspidal::experiment::io::write_json_atomic;
+use cuspidal::robot::Robot;
+use cuspidal::scan::family::Family;
+use cuspidal::scan::robot_scan::{scan_robot, ScanReport, ScanSettings};
+use cuspidal::scan::sweep::{self, Row, Shard};
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+/// Options shared by `scan` and `sweep`.
+#[derive(Args, Debug, Clone)]
+pub struct ScanOpts {
+    /// Domain: `limits` (inside the joint limits, default) or `torus` (joints unlimited).
+    #[arg(long)]
+    pub domain: Option<Domain>,
+    /// Threshold on mu (default 1e-3).
+    #[arg(long)]
+    pub eps: Option<f64>,
+    /// Sampled poses per robot (default 2000 for scan, 300 for sweep).
+    #[arg(long)]
+    pub poses: Option<usize>,
+    /// Seed of the pose sampling (default 1).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Grid cells per relevant joint (default 256 for 3R, 24 for 6R).
+    #[arg(long)]
+    pub resolution: Option<usize>,
+    /// Certified aspect map (every labelled cell proven).
+    #[arg(long)]
+    pub certified: bool,
+    /// Scan settings file (TOML, fields of `ScanSettings`); flags override it.
+    #[arg(long)]
+    pub settings: Option<PathBuf>,
+}
+
+impl ScanOpts {
+    fn build(&self, robot: &Robot, default_poses: usize) -> Result<ScanSettings> {
+        let mut s = match &self.settings {
+            Some(p) => {
+                let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+                toml::from_str(&text).with_context(|| format!("{}", p.display()))?
+            }
+            None => {
+                let mut s = ScanSettings { poses: default_poses, ..ScanSettings::default() };
+                s.aspects.resolution = vec![if robot.dof() == 3 { 256 } else { 24 }];
+                s
+            }
+        };
+        if let Some(d) = self.domain {
+            s.aspects.domain = d;
+        }
+        if let Some(e) = self.eps {
+            anyhow::ensure!(e.is_finite() && e >= 0.0, "--eps must be a finite number >= 0");
+            s.aspects.eps = e;
+        }
+        if let Some(p) = self.poses {
+            s.poses = p;
+        }
+        if let Some(seed) = self.seed {
+            s.seed = seed;
+        }
+        if let Some(r) = self.resolution {
+            s.aspects.resolution = vec![r];
+        }
+        if self.certified {
+            s.aspects.certified = true;
+        }
+        Ok(s)
+    }
+}
+
+#[derive(Args, Debug)]
+pub struct ScanArgs {
+    /// Robot file or bundled name.
+    pub robot: String,
+    #[command(flatten)]
+    pub opts: ScanOpts,
+    /// Machine-readable output.
+    #[arg(long)]
+    pub json: bool,
+    /// Write summary.json into this directory.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+fn print_report(r: &ScanReport) {
+    println!("robot            {}", r.robot);
+    println!("domain / eps     {} / {:e} ({} map)", r.domain, r.eps, r.mode);
+    println!("components       {} positive, {} negative", r.components_pos, r.components_neg);
+    println!("poses            {} sampled, {} admit a nonsingular change ({:.1} %)", r.poses, r.poses_with_change, 100.0 * r.change_fraction);
+    println!("IKS              up to {} per pose, up to {} in one aspect; histogram {:?}", r.max_iks, r.max_iks_per_aspect, r.iks_histogram);
+    println!("verdict (map)    {}", if r.cuspidal { "CUSPIDAL" } else { "no nonsingular change found" });
+    if let Some(w) = &r.witness {
+        println!("witness          pose at {}, IKS {} and {} in component {}", fmt_list(&w.position, 4), fmt_list(&w.q_a, 4), fmt_list(&w.q_b, 4), w.component);
+        println!("                 path of {} waypoints, length {:.3} rad, min mu {:.3e}", w.path.len(), w.path_length, w.min_mu);
+    }
+    if let Some(c) = &r.cusp {
+        println!(
+            "verdict (cusps)  {} cusp point(s) -> {}{}",
+            c.cusps.len(),
+            if c.cuspidal { "cuspidal" } else { "non-cuspidal" },
+            if c.genericity.is_generic() { String::new() } else { format!(" (NON-GENERIC robot: {:?}; the cusp criterion does not apply)", c.genericity) }
+        );
+    }
+    if r.disagreement == Some(true) {
+        println!("WARNING          the map verdict and the cusp verdict disagree");
+    }
+    for n in &r.notes {
+        println!("note             {n}");
+    }
+    println!("time             {:.3} s", r.seconds);
+}
+
+pub fn scan(a: ScanArgs) -> Result<ExitCode> {
+    let robot = load_robot(&a.robot)?;
+    let s = a.opts.build(&robot, 2000)?;
+    let rep = scan_robot(&robot, &s)?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&rep)?);
+    } else {
+        print_report(&rep);
+    }
+    if let Some(dir) = a.out {
+        let summary = serde_json::json!({
+            "tool": "cuspidal scan",
+            "version": env!("CARGO_PKG_VERSION"),
+            "robot": robot.name,
+            "settings": s,
+            "report": rep,
+        });
+        write_json_atomic(&dir.join("summary.json"), &summary)?;
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The columns a sweep writes per robot.
+pub const SWEEP_COLUMNS: &[&str] = &[
+    "cuspidal_map",
+    "cuspidal_cusps",
+    "cusps",
+    "generic",
+    "disagree",
+    "components_pos",
+    "components_neg",
+    "max_iks",
+    "max_iks_per_aspect",
+    "change_fraction",
+    "witness_position",
+    "seconds",
+];
+
+/// One sweep row from a scan report.
+pub fn sweep_row(rep: &ScanReport) -> Row {
+    let c = rep.cusp.as_ref();
+    let vals = [
+        rep.cuspidal.to_string(),
+        c.map(|c| c.cuspidal.to_string()).unwrap_or_default(),
+        c.map(|c| c.cusps.len().to_string()).unwrap_or_default(),
+        c.map(|c| c.genericity.is_generic().to_string()).unwrap_or_default(),
+        rep.disagreement.map(|d| d.to_string()).unwrap_or_default(),
+        rep.components_pos.to_string(),
+        rep.components_neg.to_string(),
+        rep.max_iks.to_string(),
+        rep.max_iks_per_aspect.to_string(),
+        format!("{:.4}", rep.change_fraction),
+        rep.witness.as_ref().map(|w| format!("{:.4} {:.4} {:.4}", w.position[0], w.position[1], w.position[2])).unwrap_or_default(),
+        format!("{:.4}", rep.seconds),
+    ];
+    SWEEP_COLUMNS.iter().zip(vals).map(|(k, v)| (k.to_string(), v)).collect()
+}
+
+#[derive(Args, Debug)]
+pub struct SweepArgs {
+    /// Family file (TOML): a base robot and DH parameter ranges or a list.
+    pub family: PathBuf,
+    /// Output CSV (default results/sweeps/<family>.csv, or <family>.shard<i>of<n>.csv).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Deterministic slice `i/n` (0-based, e.g. `$SLURM_ARRAY_TASK_ID/$N`).
+    #[arg(long)]
+    pub shard: Option<String>,
+    /// Keep the rows already in the output and compute only the missing ones.
+    #[arg(long)]
+    pub resume: bool,
+    #[command(flatten)]
+    pub opts: ScanOpts,
+}
+
+pub fn sweep_cmd(a: SweepArgs) -> Result<ExitCode> {
+    let fam = Family::load(&a.family)?;
+    let shard = match &a.shard {
+        Some(s) => Shard::parse(s)?,
+        None => Shard::ALL,
+    };
+    let out = a.out.clone().unwrap_or_else(|| {
+        let base = if shard == Shard::ALL { format!("{}.csv", fam.name) } else { format!("{}.shard{}of{}.csv", fam.name, shard.index, shard.count) };
+        Path::new("results/sweeps").join(base)
+    });
+    let first = fam.robot(0)?;
+    let settings = a.opts.build(&first, 300)?;
+    // Validate the settings once before starting (a bad setting fails fast, no file written).
+    cuspidal::aspects::build(&first, &ScanSettings { poses: 1, ..settings.clone() }.aspects)?;
+    let verdict = |r: &Robot| -> Row {
+        match scan_robot(r, &settings) {
+            Ok(rep) => sweep_row(&rep),
+            Err(e) => SWEEP_COLUMNS
+                .iter()
+                .enumerate()
+                .map(|(k, c)| (c.to_string(), if k == 0 { format!("error: {e}") } else { String::new() }))
+                .collect(),
+        }
+    };
+    let terminal = std::io::stderr().is_terminal();
+    let members = (0..fam.len()).filter(|&i| shard.contains(i)).count();
+    let bar = if terminal {
+        let b = indicatif::ProgressBar::new(members as u64);
+        b.set_style(
+            indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} robots  {per_sec}  ETA {eta}")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        Some(b)
+    } else {
+        None
+    };
+    let t0 = std::time::Instant::now();
+    let progress = |done: usize, total: usize| {
+        if let Some(b) = &bar {
+            b.set_length(total as u64);
+            b.set_position(done as u64);
+        } else if total > 0 && (done * 20 / total != (done - 1) * 20 / total || done == total) {
+            eprintln!("sweep {}: {done}/{total} robots, {:.1} s", fam.name, t0.elapsed().as_secs_f64());
+        }
+    };
+    let n = sweep::run_sweep(&fam, SWEEP_COLUMNS, verdict, &out, shard, a.resume, &progress)?;
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    eprintln!("sweep {}: {n} robots computed in {:.1} s, results in {}", fam.name, t0.elapsed().as_secs_f64(), out.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+#[derive(Args, Debug)]
+pub struct MergeArgs {
+    /// Shard CSV files.
+    #[arg(required = true)]
+    pub inputs: Vec<PathBuf>,
+    /// Merged CSV.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+pub fn merge_cmd(a: MergeArgs) -> Result<ExitCode> {
+    let inputs: Vec<&Path> = a.inputs.iter().map(|p| p.as_path()).collect();
+    let t = sweep::merge(&inputs, &a.out)?;
+    eprintln!("merged {} rows of family {} into {}", t.rows.len(), t.family, a.out.display());
+    Ok(ExitCode::SUCCESS)
+}

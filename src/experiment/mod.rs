@@ -1,0 +1,3 @@
+//! Batch experiments: TOML config -> jobs -> `results/<name>/` (JSON, CSV, PNG), written atomically.
+
+pub mod io;

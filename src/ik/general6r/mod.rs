@@ -1,0 +1,302 @@
+//! General 6R inverse kinematics: every solution (up to 16) of a tool pose.
+//!
+//! # Method
+//! 1. [`dh`]: the robot's canonical chain is rewritten in standard DH form (axis lines, common
+//!    normals), with constant base and tool transforms, so DH, modified-DH and URDF robots are
+//!    treated alike.
+//! 2. [`elim`]: the Raghavan–Roth / Manocha–Canny elimination, written numerically, for one
+//!    *formulation* (which joints play the roles 1..6 of the closure loop, possibly reversed):
+//!    14 equations, joints 1 and 2 eliminated linearly, joints 4 and 5 half-angle substituted,
+//!    a dialytic 12 x 12 matrix quadratic in `t3 = tan((phi_3 - delta_3) / 2)` (a Moebius
+//!    reparameterisation with a seeded offset `delta_3`, so no solution sits at infinity).
+//! 3. Its roots: either the 24 x 24 companion pencil solved by faer's QZ
+//!    ([`RootMethod::Qz`]), or the determinant of the quadratic as a trigonometric polynomial
+//!    of degree at most 12 in the half-angle, interpolated exactly from 32 samples and rooted on
+//!    the circle ([`RootMethod::Eig`], the default: the same roots, several times faster than
+//!    faer's QZ at this size). Null vectors give joints 4, 5; back-substitution gives 1, 2, 6.
+//! 4. Every candidate is Newton-polished on the full pose equations ([`polish`]); only
+//!    residuals `<= tol_residual` are kept, deduplicated on the torus. Near singular solutions
+//!    a second Newton search along the Jacobian null direction recovers a close partner that a
+//!    near-double root may hide.
+//!
+//! # Singular formulations
+//! Special geometries (intersecting or parallel axes, spherical wrists) make some
+//! formulations degenerate: the pencil is singular, the eliminated monomials are dependent, or
+//! two solutions share the role-3 angle (a double eigenvalue with a two-dimensional null space,
+//! e.g. the wrist flip of a spherical wrist when joint 3 plays role 3). The formulation is
+//! therefore chosen per robot geometry by a seeded self-test over the 24 formulations (cyclic
+//! shift, direction, dialytic multiplier): the first one whose elimination recovers every one of
+//! 16 random configurations from their FK is used (cached per DH table). If none passes, every
+//! formulation that recovers at least one is used together.
+
+pub mod dh;
+pub mod eig;
+pub mod elim;
+pub mod polish;
+
+use super::IkSettings;
+use crate::kinematics;
+use crate::math::{torus_distance, wrap_to_pi, Frame};
+use crate::robot::Robot;
+use dh::{DhChain, DhError};
+use elim::{Choice, Formulation, Root};
+use rand::{Rng, SeedableRng};
+use std::collections::HashMap;
+use std::sync::{OnceLock, RwLock};
+
+/// How the roots of the matrix quadratic are computed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RootMethod {
+    /// Generalized eigenvalues of the 24 x 24 companion pencil (faer QZ).
+    Qz,
+    /// Eigenvalues of a 24 x 24 standard companion matrix (Francis double-shift QR), after
+    /// a Moebius shift that makes the leading coefficient well conditioned.
+    Eig,
+}
+
+/// A prepared general 6R solver for one robot.
+#[derive(Clone, Debug)]
+pub struct General6r<'r> {
+    robot: &'r Robot,
+    dh: DhChain,
+    forms: Vec<Formulation>,
+    method: RootMethod,
+}
+
+/// Seeded offsets of the half-angle parameterisations of roles 3, 4, 5 (rad).
+const DELTA: [f64; 3] = [0.618_033_988_7, -1.236_067_977_5, 2.213_7];
+/// Complex companion eigenvalues with `|Im u| <= EIG_REAL_TOL (1 + |u|)` are tried.
+const EIG_REAL_TOL: f64 = 1e-4;
+/// Complex QZ eigenvalues with a relative imaginary part below this are tried (real part).
+const QZ_REAL_TOL: f64 = 1e-4;
+/// Random configurations of the formulation self-test.
+const CALIBRATION_SAMPLES: usize = 16;
+
+fn length_scale(dh: &DhChain) -> f64 {
+    dh.a.iter().chain(dh.d.iter()).map(|x| x.abs()).sum::<f64>().max(1e-3) / 3.0
+}
+
+/// All 24 formulations, the usually best ones first (roles 1, 2 = joints next to the target).
+pub fn all_choices() -> Vec<Choice> {
+    let mut v = Vec::with_capacity(24);
+    for mult_t5 in [false, true] {
+        for reversed in [false, true] {
+            v.push(Choice { reversed, start: 5, mult_t5 });
+        }
+    }
+    for start in 0..5 {
+        for mult_t5 in [false, true] {
+            for reversed in [false, true] {
+                v.push(Choice { reversed, start, mult_t5 });
+            }
+        }
+    }
+    v
+}
+
+type Key = [u64; 18];
+
+fn cache() -> &'static RwLock<HashMap<Key, Vec<Choice>>> {
+    static CACHE: OnceLock<RwLock<HashMap<Key, Vec<Choice>>>> = OnceLock::new();
+    CACHE.get_or_init(|| RwLock::new(HashMap::new()))
+}
+
+fn key_of(dh: &DhChain) -> Key {
+    let mut k = [0u64; 18];
+    for i in 0..6 {
+        k[i] = dh.a[i].to_bits();
+        k[6 + i] = dh.alpha[i].to_bits();
+        k[12 + i] = dh.d[i].to_bits();
+    }
+    k
+}
+
+impl<'r> General6r<'r> {
+    /// Prepare the solver of a 6-joint robot, choosing its formulation (see the module docs).
+    pub fn new(robot: &'r Robot) -> Result<General6r<'r>, DhError> {
+        let dh = DhChain::from_robot(robot)?;
+        let key = key_of(&dh);
+        let cached = cache().read().ok().and_then(|c| c.get(&key).cloned());
+        let choices = match cached {
+            Some(c) => c,
+            None => {
+                let c = calibrate(robot, &dh);
+                if let Ok(mut w) = cache().write() {
+                    w.insert(key, c.clone());
+                }
+                c
+            }
+        };
+        let scale = length_scale(&dh);
+        let forms = choices.iter().map(|c| Formulation::new(&dh, *c, DELTA, scale)).collect();
+        Ok(General6r { robot, dh, forms, method: RootMethod::Eig })
+    }
+
+    /// Prepare a solver with explicit formulations and root method (tests, diagnostics).
+    pub fn with_choices(
+        robot: &'r Robot,
+        choices: &[Choice],
+        method: RootMethod,
+    ) -> Result<General6r<'r>, DhError> {
+        let dh = DhChain::from_robot(robot)?;
+        let scale = length_scale(&dh);
+        let forms = choices.iter().map(|c| Formulation::new(&dh, *c, DELTA, scale)).collect();
+        Ok(General6r { robot, dh, forms, method })
+    }
+
+    /// The DH description in use.
+    pub fn dh(&self) -> &DhChain {
+        &self.dh
+    }
+
+    /// The formulations in use.
+    pub fn choices(&self) -> Vec<Choice> {
+        self.forms.iter().map(|f| f.choice).collect()
+    }
+
+    /// Use another root method.
+    pub fn set_method(&mut self, method: RootMethod) {
+        self.method = method;
+    }
+
+    /// Raw candidates (robot joint values, rad, wrapped, not polished) of every formulation.
+    pub fn candidates(&self, target: &Frame) -> Vec<[f64; 6]> {
+        let t = self.dh.base.inverse().mul(target).mul(&self.dh.tool.inverse());
+        let mut out = Vec::new();
+        let mut roots: Vec<Root> = Vec::with_capacity(24);
+        for f in &self.forms {
+            let pencil = f.pencil(&t);
+            roots.clear();
+            let ok = match self.method {
+                RootMethod::Eig => pencil.roots_eig(EIG_REAL_TOL, &mut roots),
+                RootMethod::Qz => None,
+            };
+            if ok.is_none() {
+                roots.clear();
+                // Singular leading coefficient everywhere, or QZ requested: the QZ.
+                let _ = pencil.roots_qz(QZ_REAL_TOL, &mut roots);
+            }
+            for r in &roots {
+                let th = pencil.back_substitute(r);
+                out.push(std::array::from_fn(|i| wrap_to_pi(th[i] - self.dh.offset[i])));
+            }
+        }
+        out
+    }
+
+    /// Every solution of `target` (world tool pose): wrapped to (-pi, pi], residual
+    /// `<= settings.tol_residual`, distinct (torus distance `>= settings.tol_dedupe`).
+    pub fn solve(&self, target: &Frame, settings: &IkSettings) -> Vec<[f64; 6]> {
+        let tol = settings.tol_residual;
+        let mut out: Vec<[f64; 6]> = Vec::with_capacity(16);
+        let add = |q: [f64; 6], out: &mut Vec<[f64; 6]>| -> bool {
+            let q: [f64; 6] = std::array::from_fn(|i| wrap_to_pi(q[i]));
+            if out.iter().any(|s| torus_distance(s, &q) < settings.tol_dedupe) {
+                false
+            } else {
+                out.push(q);
+                true
+            }
+        };
+        for mut q in self.candidates(target) {
+            let r = polish::polish(self.robot, &mut q, target, tol, settings.max_polish_iter, 0.5);
+            if r <= tol {
+                add(q, &mut out);
+            }
+        }
+        // Near-double roots: look for a partner along the null direction of J.
+        let n0 = out.len();
+        for i in 0..n0 {
+            let q = out[i];
+            let jm = kinematics::jacobian(self.robot, &q);
+            let svd = jm.svd(false, true);
+            let sv = svd.singular_values;
+            let k = sv.imin();
+            if sv[k] > 1e-2 * sv.max() {
+                continue;
+            }
+            let v = svd.v_t.unwrap().row(k).transpose();
+            for eps in [1e-3, 1e-2, 3e-2, 0.1, 0.3] {
+                for sgn in [1.0, -1.0] {
+                    let mut qs: [f64; 6] = std::array::from_fn(|j| q[j] + sgn * eps * v[j]);
+                    let r = polish::polish(self.robot, &mut qs, target, tol, settings.max_polish_iter, 0.2);
+                    if r <= tol {
+                        add(qs, &mut out);
+                    }
+                }
+            }
+        }
+        out
+    }
+}
+
+/// The formulation self-test of a DH geometry: see the module docs.
+fn calibrate(robot: &Robot, dh: &DhChain) -> Vec<Choice> {
+    let scale = length_scale(dh);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x6a11_5eed);
+    let qs: Vec<[f64; 6]> = (0..CALIBRATION_SAMPLES)
+        .map(|_| std::array::from_fn(|_| rng.random_range(-std::f64::consts::PI..std::f64::consts::PI)))
+        .collect();
+    let settings = IkSettings::default();
+    let mut scores: Vec<(Choice, usize)> = Vec::new();
+    for c in all_choices() {
+        let s = General6r {
+            robot,
+            dh: dh.clone(),
+            forms: vec![Formulation::new(dh, c, DELTA, scale)],
+            method: RootMethod::Eig,
+        };
+        let mut ok = 0;
+        for q in &qs {
+            let t = kinematics::fk(robot, q);
+            let sols = s.solve_raw(&t, &settings);
+            if sols.iter().any(|x| torus_distance(x, q) < 1e-6) {
+                ok += 1;
+            } else {
+                break;
+            }
+        }
+        if ok == qs.len() {
+            return vec![c];
+        }
+        scores.push((c, ok));
+    }
+    let v: Vec<Choice> = scores.iter().filter(|(_, k)| *k > 0).map(|(c, _)| *c).collect();
+    if v.is_empty() {
+        all_choices()
+    } else {
+        v
+    }
+}
+
+impl General6r<'_> {
+    /// Candidates polished, without the near-singular partner search (calibration).
+    fn solve_raw(&self, target: &Frame, settings: &IkSettings) -> Vec<[f64; 6]> {
+        let mut out: Vec<[f64; 6]> = Vec::new();
+        for mut q in self.candidates(target) {
+            let r = polish::polish(self.robot, &mut q, target, settings.tol_residual, settings.max_polish_iter, 0.5);
+            if r <= settings.tol_residual {
+                let q: [f64; 6] = std::array::from_fn(|i| wrap_to_pi(q[i]));
+                if !out.iter().any(|s| torus_distance(s, &q) < settings.tol_dedupe) {
+                    out.push(q);
+                }
+            }
+        }
+        out
+    }
+}
+
+/// Every IK solution of a 6R robot for a world tool pose, wrapped to (-pi, pi], Newton-polished
+/// on the full pose equations, residual <= settings.tol_residual, distinct mod 2*pi.
+///
+/// Returns an empty list for an unreachable pose and for a robot without a 6R DH description
+/// (not 6 joints, coincident consecutive axes).
+pub fn solve_general_6r(robot: &Robot, target: &Frame, settings: &IkSettings) -> Vec<[f64; 6]> {
+    match General6r::new(robot) {
+        Ok(s) => s.solve(target, settings),
+        Err(_) => Vec::new(),
+    }
+}
+
+#[cfg(test)]
+mod tests;

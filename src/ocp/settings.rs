@@ -1,0 +1,247 @@
+//! Settings of the time-optimal OCP: transcription, SQP solver and verification.
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// Why a settings value was rejected.
+#[derive(Debug, Error, PartialEq)]
+#[non_exhaustive]
+pub enum SettingsError {
+    /// A field is out of its admissible range.
+    #[error("OCP settings: `{field}` = {value}: {reason}")]
+    Invalid {
+        /// Field name as in the TOML file.
+        field: &'static str,
+        /// The offending value.
+        value: f64,
+        /// What is required.
+        reason: &'static str,
+    },
+    /// The TOML text does not parse or has unknown keys.
+    #[error("OCP settings: {0}")]
+    Parse(String),
+}
+
+/// All settings of one OCP solve (paper eq. 7), with documented defaults.
+///
+/// Load from TOML with [`OcpSettings::from_toml`]; every field is optional and unknown keys are
+/// rejected.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct OcpSettings {
+    // --- transcription ---
+    /// Number of shooting intervals N (the jerk is constant on each). Default 50.
+    pub nodes: usize,
+    /// Jerk regularisation weight `k_j` (s^5 / rad^2) in `T + k_j * h * sum_k |u_k|^2`.
+    /// Default 1e-6: with 3 joints at a jerk of 100 rad/s^3 the term is 3 % of `T`, small enough
+    /// that `T` stays within a few per cent of the pure time optimum, large enough to make the
+    /// bang-bang jerk unique.
+    pub k_jerk: f64,
+    /// Singularity threshold `eps` in `s * det(D J(q)) >= eps` (dimensionless for pose tasks,
+    /// m^3 for 3R position tasks). Default 1e-3 (the paper's value).
+    pub eps: f64,
+    /// Number of interior points per interval at which the singularity constraint is also
+    /// imposed (at `t_k + j h / (m + 1)`, `j = 1..m`, on the exact cubic). 0 gives the paper's
+    /// node-only transcription, which can tunnel through thin singular regions. Default 3.
+    pub interior_points: usize,
+    /// Lower bound on the interval length h = T / N (s). Default 1e-4.
+    pub h_min: f64,
+    /// Upper bound on the interval length h (s). Default 1.0 (T <= N s).
+    pub h_max: f64,
+    // --- SQP ---
+    /// Feasibility tolerance: largest scaled constraint violation accepted at `optimal`
+    /// (dynamics rows in rad, rad/s / qd_max, rad/s^2 / qdd_max; torques / tau_max;
+    /// singularity in units of det(D J)). Default 1e-7.
+    pub tol_feas: f64,
+    /// Optimality tolerance: the predicted decrease of the l1 merit model of the last QP step,
+    /// relative to `max(1, |objective|)`. Default 1e-8.
+    pub tol_opt: f64,
+    /// Step tolerance: a feasible iterate whose QP step is below this (scaled infinity norm,
+    /// trust region inactive) is accepted as optimal. Default 1e-9.
+    pub tol_step: f64,
+    /// Maximum number of SQP iterations (QP solves, including rejected steps). Default 300.
+    pub max_iter: usize,
+    /// Initial trust-region radius (scaled infinity norm: q in rad, qd / qd_max, qdd / qdd_max,
+    /// u / jerk_max, h / h_0). Default 0.5.
+    pub tr_init: f64,
+    /// Trust-region weight of the rates (qd, qdd, u) relative to their scales: their radius is
+    /// `tr_rate_weight * Delta * scale` (they enter the constraints nearly linearly, so the
+    /// region may be wider for them). Default 3.
+    pub tr_rate_weight: f64,
+    /// Largest trust-region radius. Default 10.
+    pub tr_max: f64,
+    /// Smallest trust-region radius; below it the solve stops (`infeasible` when the iterate
+    /// violates constraints, else `numerical_error`). Default 1e-10.
+    pub tr_min: f64,
+    /// Step acceptance threshold on actual / predicted merit decrease. Default 1e-4.
+    pub tr_eta: f64,
+    /// Initial l1 penalty weight `rho` on the elastic slacks. Default 10.
+    pub rho_init: f64,
+    /// Largest penalty weight; a local minimiser of the violation at this weight is reported
+    /// `infeasible`. Default 1e8.
+    pub rho_max: f64,
+    /// Diagonal damping added to the Hessian (in scaled variables). Default 1e-6.
+    pub hess_damping: f64,
+    /// Include the curvature of `det(D J)` (finite differences of its analytic gradient) in the
+    /// Hessian, block-wise projected onto the PSD cone together with the exact objective and
+    /// dynamics curvature. Default true.
+    pub sing_curvature: bool,
+    /// Try one second-order correction when a step is rejected (against the Maratos effect).
+    /// Default true.
+    pub second_order_correction: bool,
+    /// Maximum interior-point iterations of each clarabel QP. Default 200.
+    pub qp_max_iter: u32,
+    /// Print one line per SQP iteration to stderr. Default false.
+    pub verbose: bool,
+    // --- verification ---
+    /// Substeps per interval of the dense re-integration (at least 20). Default 40.
+    pub verify_substeps: usize,
+    /// Relative tolerance of the verification on the q, qd, qdd, jerk and torque limits
+    /// (a fraction of each limit). Node-only bounds let the exact cubic overshoot the velocity
+    /// bound between nodes by about `jerk_max h^2 / 8`. Default 0.01.
+    pub verify_tol_rel: f64,
+    /// Absolute tolerance of the verification on the joint position limits (rad). Default 1e-3.
+    pub verify_tol_q: f64,
+    /// The verification accepts `s * det(D J) >= (1 - verify_tol_eps) * eps` between the
+    /// sample points (the sign must be kept strictly). Default 0.1.
+    pub verify_tol_eps: f64,
+    /// Absolute tolerance on the terminal state of the re-integration (rad, rad/s, rad/s^2).
+    /// Default 1e-5.
+    pub verify_tol_terminal: f64,
+}
+
+impl Default for OcpSettings {
+    fn default() -> Self {
+        OcpSettings {
+            nodes: 50,
+            k_jerk: 1e-6,
+            eps: 1e-3,
+            interior_points: 3,
+            h_min: 1e-4,
+            h_max: 1.0,
+            tol_feas: 1e-7,
+            tol_opt: 1e-8,
+            tol_step: 1e-9,
+            max_iter: 300,
+            tr_init: 0.5,
+            tr_rate_weight: 3.0,
+            tr_max: 10.0,
+            tr_min: 1e-10,
+            tr_eta: 1e-4,
+            rho_init: 10.0,
+            rho_max: 1e8,
+            hess_damping: 1e-6,
+            sing_curvature: true,
+            second_order_correction: true,
+            qp_max_iter: 200,
+            verbose: false,
+            verify_substeps: 40,
+            verify_tol_rel: 0.01,
+            verify_tol_q: 1e-3,
+            verify_tol_eps: 0.1,
+            verify_tol_terminal: 1e-5,
+        }
+    }
+}
+
+impl OcpSettings {
+    /// Parse settings from TOML text (every key optional) and validate them.
+    pub fn from_toml(text: &str) -> Result<Self, SettingsError> {
+        let s: OcpSettings = toml::from_str(text).map_err(|e| SettingsError::Parse(e.to_string()))?;
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// Check every field's range.
+    pub fn validate(&self) -> Result<(), SettingsError> {
+        fn bad(field: &'static str, value: f64, reason: &'static str) -> Result<(), SettingsError> {
+            Err(SettingsError::Invalid { field, value, reason })
+        }
+        let pos = |f: &'static str, v: f64| {
+            if v > 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                bad(f, v, "must be positive and finite")
+            }
+        };
+        if self.nodes < 2 {
+            return bad("nodes", self.nodes as f64, "must be at least 2");
+        }
+        if !(self.k_jerk >= 0.0 && self.k_jerk.is_finite()) {
+            return bad("k_jerk", self.k_jerk, "must be >= 0 and finite");
+        }
+        if !(self.eps >= 0.0 && self.eps.is_finite()) {
+            return bad("eps", self.eps, "must be >= 0 and finite");
+        }
+        if self.interior_points > 50 {
+            return bad("interior_points", self.interior_points as f64, "at most 50");
+        }
+        pos("h_min", self.h_min)?;
+        pos("h_max", self.h_max)?;
+        if self.h_max <= self.h_min {
+            return bad("h_max", self.h_max, "must exceed h_min");
+        }
+        pos("tol_feas", self.tol_feas)?;
+        pos("tol_opt", self.tol_opt)?;
+        pos("tol_step", self.tol_step)?;
+        if self.max_iter == 0 {
+            return bad("max_iter", 0.0, "must be at least 1");
+        }
+        pos("tr_init", self.tr_init)?;
+        pos("tr_max", self.tr_max)?;
+        pos("tr_rate_weight", self.tr_rate_weight)?;
+        pos("tr_min", self.tr_min)?;
+        if !(self.tr_eta > 0.0 && self.tr_eta < 0.25) {
+            return bad("tr_eta", self.tr_eta, "must lie in (0, 0.25)");
+        }
+        pos("rho_init", self.rho_init)?;
+        pos("rho_max", self.rho_max)?;
+        if !(self.hess_damping >= 0.0 && self.hess_damping.is_finite()) {
+            return bad("hess_damping", self.hess_damping, "must be >= 0 and finite");
+        }
+        if self.qp_max_iter == 0 {
+            return bad("qp_max_iter", 0.0, "must be at least 1");
+        }
+        if self.verify_substeps < 20 {
+            return bad("verify_substeps", self.verify_substeps as f64, "must be at least 20");
+        }
+        if !(self.verify_tol_rel >= 0.0 && self.verify_tol_rel.is_finite()) {
+            return bad("verify_tol_rel", self.verify_tol_rel, "must be >= 0 and finite");
+        }
+        if !(self.verify_tol_q >= 0.0 && self.verify_tol_q.is_finite()) {
+            return bad("verify_tol_q", self.verify_tol_q, "must be >= 0 and finite");
+        }
+        if !(0.0..1.0).contains(&self.verify_tol_eps) {
+            return bad("verify_tol_eps", self.verify_tol_eps, "must lie in [0, 1)");
+        }
+        pos("verify_tol_terminal", self.verify_tol_terminal)?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_validate_and_roundtrip_toml() {
+        let s = OcpSettings::default();
+        s.validate().unwrap();
+        let text = toml::to_string(&s).unwrap();
+        assert_eq!(OcpSettings::from_toml(&text).unwrap(), s);
+        let partial = OcpSettings::from_toml("nodes = 100\neps = 0.03\n").unwrap();
+        assert_eq!(partial.nodes, 100);
+        assert_eq!(partial.eps, 0.03);
+        assert_eq!(partial.interior_points, 3);
+    }
+
+    #[test]
+    fn unknown_keys_and_bad_values_are_rejected() {
+        assert!(matches!(OcpSettings::from_toml("nodez = 3"), Err(SettingsError::Parse(_))));
+        assert!(matches!(
+            OcpSettings::from_toml("verify_substeps = 5"),
+            Err(SettingsError::Invalid { field: "verify_substeps", .. })
+        ));
+        assert!(OcpSettings::from_toml("nodes = 1").is_err());
+    }
+}

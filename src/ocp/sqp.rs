@@ -1,0 +1,574 @@
+//! SQP with an l1 exact-penalty trust region (Fletcher's Sl1QP) over clarabel QPs.
+//!
+//! # Method
+//! At the iterate `z` with multipliers `y`, the QP in the step `d` and elastic slacks is
+//!
+//! ```text
+//! min  g'd + 1/2 d'Hd + rho * (sum p + sum m + sum v_tau + sum v_sing)
+//! s.t. c_dyn + J_dyn d = p - m,                    p, m >= 0   (dynamics)
+//!      c_up + J_up d + v_tau >= 0, c_lo + J_lo d + v_tau >= 0   (torque pairs, shared slack)
+//!      c_sing + J_sing d + v_sing >= 0                         (singularity)
+//!      max(lo - z, -Delta s) <= d <= min(hi - z, Delta s)      (bounds and trust region)
+//! ```
+//!
+//! with `H` the positive semidefinite Hessian of [`Problem::hessian_values`] (exact objective,
+//! dynamics and singularity curvature, block-wise projected onto the PSD cone, plus diagonal
+//! damping; torque curvature omitted) and `s` the variable scales. The slacks make every QP
+//! feasible (`d = 0` is), so an infeasible linearisation still yields a step.
+//!
+//! *Globalisation*: a trust region on the l1 merit `phi = f + rho * sum violation`, accepting a
+//! step when `ared / pred >= tr_eta`, with one second-order correction (constraints re-centred
+//! at `z + d`) before a rejection. *Penalty*: when the QP cannot reduce the linearised
+//! violation to half the current violation, `rho` is raised tenfold (up to `rho_max`) and the
+//! QP re-solved. *Statuses*: `optimal` when the violation is below `tol_feas` and the predicted
+//! merit decrease below `tol_opt` (or the step below `tol_step`); `infeasible` when a
+//! stationary point of the violation is reached at `rho_max` or the trust region collapses
+//! at an infeasible point; `max_iter`; `numerical_error` when clarabel fails repeatedly.
+//!
+//! # Reuse
+//! The QP has a fixed sparsity pattern (structural zeros kept), presolve is off, and one
+//! clarabel solver is built in the first iteration and then updated with
+//! [`DefaultSolver::update_data`], so the symbolic factorisation is reused.
+
+use super::settings::OcpSettings;
+use super::transcription::{Eval, Family, Problem};
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, SupportedConeT, ZeroConeT,
+};
+use std::time::Instant;
+
+/// Final state of the SQP iteration.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SqpStatus {
+    /// Converged to a KKT point within the tolerances.
+    Optimal,
+    /// Converged to a (local) minimiser of the constraint violation with violation left.
+    Infeasible,
+    /// The iteration limit was reached.
+    MaxIter,
+    /// The QP solver failed repeatedly or produced non-finite values.
+    NumericalError,
+}
+
+/// Constraint rows of one family that stay violated.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Violated {
+    /// Family.
+    pub family: Family,
+    /// Largest scaled violation in the family.
+    pub max_violation: f64,
+    /// Number of violated rows.
+    pub rows: usize,
+    /// Nodes (torque, singularity at nodes) or intervals (dynamics, interior singularity
+    /// points) where it is violated, sorted, unique.
+    pub nodes: Vec<usize>,
+}
+
+/// Result of [`solve`].
+#[derive(Clone, Debug)]
+pub struct SqpOutcome {
+    /// Final status.
+    pub status: SqpStatus,
+    /// Final iterate.
+    pub z: Vec<f64>,
+    /// Number of QP solves (SQP iterations, including rejected steps and re-solves).
+    pub iterations: usize,
+    /// Accepted steps.
+    pub accepted: usize,
+    /// Final objective (s).
+    pub objective: f64,
+    /// Final largest scaled violation.
+    pub max_violation: f64,
+    /// Final penalty weight.
+    pub rho: f64,
+    /// Families violated by more than `tol_feas` at the final iterate.
+    pub violated: Vec<Violated>,
+    /// Time spent inside clarabel (ms).
+    pub qp_ms: f64,
+    /// Time spent evaluating functions, derivatives and Hessians (ms).
+    pub eval_ms: f64,
+    /// Whether the solver object was reused across iterations (false if clarabel refused an
+    /// update and the solver had to be rebuilt).
+    pub solver_reused: bool,
+}
+
+/// Triplet pattern converted to CSC, with a map from triplet position to nonzero slot.
+struct Csc {
+    m: usize,
+    n: usize,
+    colptr: Vec<usize>,
+    rowval: Vec<usize>,
+    map: Vec<usize>,
+}
+
+impl Csc {
+    fn new(m: usize, n: usize, trip: &[(usize, usize)]) -> Csc {
+        let mut idx: Vec<usize> = (0..trip.len()).collect();
+        idx.sort_by_key(|&t| (trip[t].1, trip[t].0));
+        let mut colptr = vec![0usize; n + 1];
+        let mut rowval = Vec::with_capacity(trip.len());
+        let mut map = vec![0usize; trip.len()];
+        let mut last: Option<(usize, usize)> = None;
+        for &t in &idx {
+            let (r, c) = trip[t];
+            if last != Some((r, c)) {
+                rowval.push(r);
+                colptr[c + 1] += 1;
+                last = Some((r, c));
+            }
+            map[t] = rowval.len() - 1;
+        }
+        for c in 0..n {
+            colptr[c + 1] += colptr[c];
+        }
+        Csc { m, n, colptr, rowval, map }
+    }
+
+    fn values(&self, vals: &[f64]) -> Vec<f64> {
+        let mut nz = vec![0.0; self.rowval.len()];
+        for (t, &v) in vals.iter().enumerate() {
+            nz[self.map[t]] += v;
+        }
+        nz
+    }
+
+    fn matrix(&self, nz: Vec<f64>) -> CscMatrix<f64> {
+        CscMatrix::new(self.m, self.n, self.colptr.clone(), self.rowval.clone(), nz)
+    }
+}
+
+/// The QP layout and its fixed patterns.
+struct Qp<'p, 'a> {
+    p: &'p Problem<'a>,
+    nv: usize,
+    m_eq: usize,
+    m_in: usize,
+    links: Vec<(usize, usize)>,
+    jac_pat: Vec<(usize, usize)>,
+    a: Csc,
+    hp: Csc,
+    scale: Vec<f64>,
+    tr_scale: Vec<f64>,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    n_slack: usize,
+}
+
+impl<'p, 'a> Qp<'p, 'a> {
+    fn new(p: &'p Problem<'a>, z: &[f64], tr_rate_weight: f64) -> Self {
+        let nv = p.nv();
+        let (md, mt, ms) = (p.m_dyn(), p.m_tau(), p.m_sing());
+        let o_p = nv;
+        let o_m = o_p + md;
+        let o_t = o_m + md;
+        let o_s = o_t + mt / 2;
+        let nq = o_s + ms;
+        let n_slack = nq - nv;
+        let links = p.h_links();
+        let m_eq = md + links.len();
+        let m_in = mt + ms + 2 * nv + n_slack;
+        let jac_pat = p.jac_pattern(z);
+        let mut trip: Vec<(usize, usize)> = jac_pat.clone();
+        // slack columns of the nonlinear rows
+        for r in 0..md {
+            trip.push((r, o_p + r));
+            trip.push((r, o_m + r));
+        }
+        for t in 0..mt {
+            trip.push((md + t, o_t + t / 2));
+        }
+        for s in 0..ms {
+            trip.push((md + mt + s, o_s + s));
+        }
+        // linear linking rows h_{k+1} - h_k = 0 (after all nonlinear rows; zero cone)
+        let rl = md + mt + ms;
+        for (l, &(a0, a1)) in links.iter().enumerate() {
+            trip.push((rl + l, a0));
+            trip.push((rl + l, a1));
+        }
+        // box rows
+        let rb = rl + links.len();
+        for i in 0..nv {
+            trip.push((rb + i, i));
+            trip.push((rb + nv + i, i));
+        }
+        // slack nonnegativity
+        let rs = rb + 2 * nv;
+        for j in 0..n_slack {
+            trip.push((rs + j, nv + j));
+        }
+        let a = Csc::new(m_eq + m_in, nq, &trip);
+        let hp = Csc::new(nq, nq, &p.hess_pattern());
+        let (lo, hi) = p.var_bounds();
+        let scale = p.var_scale();
+        let rate_w = tr_rate_weight;
+        let mut tr_scale = scale.clone();
+        for k in 1..p.nint {
+            let b = p.ix(k).unwrap();
+            for c in p.n..3 * p.n {
+                tr_scale[b + c] *= rate_w;
+            }
+        }
+        for k in 0..p.nint {
+            for i in 0..p.n {
+                tr_scale[p.iu(k) + i] *= rate_w;
+            }
+        }
+        Qp { p, nv, m_eq, m_in, links, jac_pat, a, hp, scale, tr_scale, lo, hi, n_slack }
+    }
+
+    /// Values of A in triplet order.
+    fn a_values(&self, jac: &[f64]) -> Vec<f64> {
+        let md = self.p.m_dyn();
+        let mut v = Vec::with_capacity(self.a.map.len());
+        for (t, &(r, _)) in self.jac_pat.iter().enumerate() {
+            v.push(if r < md { jac[t] } else { -jac[t] });
+        }
+        for _ in 0..md {
+            v.push(-1.0);
+            v.push(1.0);
+        }
+        for _ in 0..self.p.m_tau() {
+            v.push(-1.0);
+        }
+        for _ in 0..self.p.m_sing() {
+            v.push(-1.0);
+        }
+        for _ in 0..self.links.len() {
+            v.push(-1.0);
+            v.push(1.0);
+        }
+        for _ in 0..self.nv {
+            v.push(1.0);
+            v.push(-1.0);
+        }
+        for _ in 0..self.n_slack {
+            v.push(-1.0);
+        }
+        v
+    }
+
+    /// Right-hand side b for constraint values `c` (scaled, nonlinear rows) at `z`.
+    fn b_vector(&self, c: &[f64], z: &[f64], delta: f64) -> Vec<f64> {
+        let md = self.p.m_dyn();
+        let mut b = Vec::with_capacity(self.m_eq + self.m_in);
+        for &v in &c[..md] {
+            b.push(-v);
+        }
+        for &v in &c[md..] {
+            b.push(v);
+        }
+        for &(a0, a1) in &self.links {
+            b.push(z[a0] - z[a1]);
+        }
+        let mut lower = Vec::with_capacity(self.nv);
+        for i in 0..self.nv {
+            let up = (self.hi[i] - z[i]).min(delta * self.tr_scale[i]).max(0.0);
+            b.push(up);
+            lower.push((self.lo[i] - z[i]).max(-delta * self.tr_scale[i]).min(0.0));
+        }
+        for l in lower {
+            b.push(-l);
+        }
+        b.extend(std::iter::repeat_n(0.0, self.n_slack));
+        b
+    }
+
+    /// Linear cost, divided by `rho` (the QP objective is `(g'd + 1/2 d'Hd) / rho + sum
+    /// slacks`, which keeps its magnitude independent of the penalty).
+    fn q_vector(&self, grad: &[f64], rho: f64) -> Vec<f64> {
+        let mut q: Vec<f64> = grad.iter().map(|g| g / rho).collect();
+        q.extend(std::iter::repeat_n(1.0, self.n_slack));
+        q
+    }
+
+    fn cones(&self) -> Vec<SupportedConeT<f64>> {
+        let md = self.p.m_dyn();
+        let nl = self.links.len();
+        vec![
+            ZeroConeT(md),
+            NonnegativeConeT(self.p.m_tau() + self.p.m_sing()),
+            ZeroConeT(nl),
+            NonnegativeConeT(self.m_in - self.p.m_tau() - self.p.m_sing()),
+        ]
+    }
+}
+
+fn qp_settings(s: &OcpSettings) -> DefaultSettings<f64> {
+    DefaultSettings {
+        verbose: false,
+        presolve_enable: false,
+        input_sparse_dropzeros: false,
+        max_iter: s.qp_max_iter,
+        ..DefaultSettings::default()
+    }
+}
+
+/// Merit `f + rho * sum(violation)` and the largest violation.
+fn merit(p: &Problem, f: f64, c: &[f64], rho: f64) -> (f64, f64) {
+    let v = p.row_violation(c);
+    // torque pairs share one slack: their two rows cannot both be violated, so the sum is the max
+    let sum: f64 = v.iter().sum::<f64>();
+    let mx = v.iter().copied().fold(0.0, f64::max);
+    (f + rho * sum, mx)
+}
+
+/// The families violated by more than `tol` at `c`.
+pub fn violated_families(p: &Problem, c: &[f64], tol: f64) -> Vec<Violated> {
+    let v = p.row_violation(c);
+    let mut out: Vec<Violated> = Vec::new();
+    for (r, &x) in v.iter().enumerate() {
+        if x <= tol {
+            continue;
+        }
+        let (fam, k, _) = p.row_location(r);
+        let e = match out.iter_mut().find(|e| e.family == fam) {
+            Some(e) => e,
+            None => {
+                out.push(Violated { family: fam, max_violation: 0.0, rows: 0, nodes: Vec::new() });
+                out.last_mut().unwrap()
+            }
+        };
+        e.max_violation = e.max_violation.max(x);
+        e.rows += 1;
+        if !e.nodes.contains(&k) {
+            e.nodes.push(k);
+        }
+    }
+    for e in &mut out {
+        e.nodes.sort_unstable();
+    }
+    out.sort_by_key(|e| e.family);
+    out
+}
+
+struct QpSol {
+    x: Vec<f64>,
+    z: Vec<f64>,
+    obj: f64,
+}
+
+/// Run the SQP from `z0` (inside the simple bounds).
+pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
+    let t_eval = Instant::now();
+    let mut eval_ms = 0.0;
+    let mut qp_ms = 0.0;
+    let mut z = z0;
+    let qp = Qp::new(p, &z, s.tr_rate_weight);
+    let nv = qp.nv;
+    let m_nl = p.m_nl();
+    let mut y = vec![0.0; m_nl];
+    let mut e: Eval = p.eval(&z);
+    eval_ms += t_eval.elapsed().as_secs_f64() * 1e3;
+    let mut rho = s.rho_init;
+    let mut delta = s.tr_init;
+    let mut solver: Option<DefaultSolver<f64>> = None;
+    let mut reused = true;
+    let mut iterations = 0usize;
+    let mut accepted = 0usize;
+    let mut qp_failures = 0usize;
+    let mut status = SqpStatus::MaxIter;
+
+    // Solve the QP for the current data; returns None on failure.
+    let solve_qp = |solver: &mut Option<DefaultSolver<f64>>,
+                    reused: &mut bool,
+                    pnz: &[f64],
+                    q: &[f64],
+                    anz: &[f64],
+                    b: &[f64],
+                    rho_now: f64,
+                    qp_ms: &mut f64|
+     -> Option<QpSol> {
+        let t = Instant::now();
+        let mut need_new = solver.is_none();
+        if let Some(sv) = solver.as_mut() {
+            if sv.update_data(&pnz.to_vec(), &q.to_vec(), &anz.to_vec(), &b.to_vec()).is_err() {
+                need_new = true;
+                *reused = false;
+            }
+        }
+        if need_new {
+            let pm = qp.hp.matrix(pnz.to_vec());
+            let am = qp.a.matrix(anz.to_vec());
+            match DefaultSolver::new(&pm, q, &am, b, &qp.cones(), qp_settings(s)) {
+                Ok(sv) => *solver = Some(sv),
+                Err(_) => return None,
+            }
+        }
+        let sv = solver.as_mut().unwrap();
+        sv.solve();
+        *qp_ms += t.elapsed().as_secs_f64() * 1e3;
+        let sol = &sv.solution;
+        if s.verbose {
+            eprintln!(
+                "  qp: {:?} {} ipm iterations, {:.1} ms (clarabel solve {:.1} ms), KKT nnz {} L nnz {}",
+                sol.status,
+                sol.iterations,
+                t.elapsed().as_secs_f64() * 1e3,
+                sol.solve_time * 1e3,
+                sv.info.linsolver.nnzA,
+                sv.info.linsolver.nnzL
+            );
+        }
+        match sol.status {
+            SolverStatus::Solved | SolverStatus::AlmostSolved => {}
+            _ => return None,
+        }
+        if sol.x.iter().any(|v| !v.is_finite()) {
+            return None;
+        }
+        // undo the 1/rho scaling of the objective: duals and objective in merit units
+        Some(QpSol {
+            x: sol.x.clone(),
+            z: sol.z.iter().map(|v| v * rho_now).collect(),
+            obj: sol.obj_val * rho_now,
+        })
+    };
+
+    while iterations < s.max_iter {
+        let t0 = Instant::now();
+        let hv = p.hessian_values(&z, &y, s.hess_damping, s.sing_curvature, &qp.scale);
+        let pnz_raw = qp.hp.values(&hv);
+        let anz = qp.a.values(&qp.a_values(&e.jac));
+        eval_ms += t0.elapsed().as_secs_f64() * 1e3;
+        let (phi, vmax) = merit(p, e.f, &e.c, rho);
+        let viol_sum = (phi - e.f) / rho;
+
+        // QP with penalty steering
+        let mut sol;
+        let mut resolves = 0;
+        loop {
+            let b = qp.b_vector(&e.c, &z, delta);
+            let q = qp.q_vector(&e.grad, rho);
+            let pnz: Vec<f64> = pnz_raw.iter().map(|v| v / rho).collect();
+            iterations += 1;
+            sol = solve_qp(&mut solver, &mut reused, &pnz, &q, &anz, &b, rho, &mut qp_ms);
+            let Some(ref so) = sol else { break };
+            let lin: f64 = so.x[nv..].iter().map(|v| v.max(0.0)).sum();
+            if lin > 1e-9_f64.max(0.5 * viol_sum)
+                && rho < s.rho_max
+                && resolves < 3
+                && iterations < s.max_iter
+            {
+                rho = (rho * 10.0).min(s.rho_max);
+                resolves += 1;
+                continue;
+            }
+            break;
+        }
+        let Some(so) = sol else {
+            qp_failures += 1;
+            delta *= 0.25;
+            if qp_failures > 5 || delta < s.tr_min {
+                status = SqpStatus::NumericalError;
+                break;
+            }
+            continue;
+        };
+        qp_failures = 0;
+        let (phi, _) = merit(p, e.f, &e.c, rho);
+        let viol_sum = (phi - e.f) / rho;
+        let d = &so.x[..nv];
+        let dnorm = d.iter().zip(&qp.tr_scale).map(|(a, b)| (a / b).abs()).fold(0.0, f64::max);
+        let pred = rho * viol_sum - so.obj;
+        let lin: f64 = so.x[nv..].iter().map(|v| v.max(0.0)).sum();
+        let tr_active = dnorm >= 0.999 * delta;
+        if s.verbose {
+            eprintln!(
+                "sqp {iterations:4} f {:.6} viol {vmax:.2e} rho {rho:.1e} delta {delta:.2e} |d| {dnorm:.2e} pred {pred:.2e} lin {lin:.2e}",
+                e.f
+            );
+        }
+        // convergence
+        if vmax <= s.tol_feas && !tr_active && (pred <= s.tol_opt * e.f.abs().max(1.0) || dnorm <= s.tol_step)
+        {
+            status = SqpStatus::Optimal;
+            break;
+        }
+        if vmax > s.tol_feas
+            && rho >= s.rho_max
+            && (pred <= s.tol_opt * rho * viol_sum || dnorm <= s.tol_step)
+        {
+            status = SqpStatus::Infeasible;
+            break;
+        }
+        // trial step
+        let t1 = Instant::now();
+        let mut zt: Vec<f64> = z.iter().zip(d).map(|(a, b)| a + b).collect();
+        clip(&mut zt, &qp.lo, &qp.hi);
+        let (ft, ct) = p.constraints(&zt);
+        let (phit, _) = merit(p, ft, &ct, rho);
+        eval_ms += t1.elapsed().as_secs_f64() * 1e3;
+        let mut ratio = if pred > 0.0 { (phi - phit) / pred } else { -1.0 };
+        let mut step_y = so.z.clone();
+        if ratio < s.tr_eta && s.second_order_correction && pred > 0.0 && iterations < s.max_iter {
+            // second-order correction: c_soc = c(z + d) - J d
+            let t2 = Instant::now();
+            let mut jd = vec![0.0; m_nl];
+            for (t, &(r, col)) in qp.jac_pat.iter().enumerate() {
+                jd[r] += e.jac[t] * d[col];
+            }
+            let csoc: Vec<f64> = ct.iter().zip(&jd).map(|(a, b)| a - b).collect();
+            let b = qp.b_vector(&csoc, &z, delta);
+            let q = qp.q_vector(&e.grad, rho);
+            eval_ms += t2.elapsed().as_secs_f64() * 1e3;
+            iterations += 1;
+            let pnz: Vec<f64> = pnz_raw.iter().map(|v| v / rho).collect();
+            if let Some(s2) = solve_qp(&mut solver, &mut reused, &pnz, &q, &anz, &b, rho, &mut qp_ms) {
+                let t3 = Instant::now();
+                let mut z2: Vec<f64> = z.iter().zip(&s2.x[..nv]).map(|(a, b)| a + b).collect();
+                clip(&mut z2, &qp.lo, &qp.hi);
+                let (f2, c2) = p.constraints(&z2);
+                let (phi2, _) = merit(p, f2, &c2, rho);
+                eval_ms += t3.elapsed().as_secs_f64() * 1e3;
+                let r2 = (phi - phi2) / pred;
+                if r2 >= s.tr_eta {
+                    ratio = r2;
+                    zt = z2;
+                    step_y = s2.z.clone();
+                }
+            }
+        }
+        if ratio >= s.tr_eta {
+            z = zt;
+            let t4 = Instant::now();
+            e = p.eval(&z);
+            eval_ms += t4.elapsed().as_secs_f64() * 1e3;
+            y.copy_from_slice(&step_y[..m_nl]);
+            accepted += 1;
+            if ratio > 0.75 && tr_active {
+                delta = (2.0 * delta).min(s.tr_max);
+            } else if ratio < 0.25 {
+                delta = 0.5 * delta.min(dnorm.max(s.tr_min));
+            }
+        } else {
+            delta = 0.25 * delta.min(dnorm.max(s.tr_min));
+            if delta < s.tr_min {
+                status = if vmax > s.tol_feas { SqpStatus::Infeasible } else { SqpStatus::NumericalError };
+                break;
+            }
+        }
+    }
+    let (_, vmax) = merit(p, e.f, &e.c, rho);
+    let violated = violated_families(p, &e.c, s.tol_feas);
+    SqpOutcome {
+        status,
+        z,
+        iterations,
+        accepted,
+        objective: e.f,
+        max_violation: vmax,
+        rho,
+        violated,
+        qp_ms,
+        eval_ms,
+        solver_reused: reused,
+    }
+}
+
+fn clip(z: &mut [f64], lo: &[f64], hi: &[f64]) {
+    for i in 0..z.len() {
+        z[i] = z[i].clamp(lo[i], hi[i]);
+    }
+}

@@ -1,0 +1,294 @@
+//! Robot families for sweeps: a base robot file and DH parameter ranges (a grid) or an explicit
+//! list of parameter sets.
+//!
+//! ```toml
+//! name = "orth3r_d3_d4"
+//! base = "orth3r"            # bundled name or path (relative paths: relative to this file)
+//!
+//! [[grid]]                    # Cartesian product, first entry varies slowest
+//! param = "a2"                # a<i>, d<i>, alpha<i>, offset<i> (1-based joint index,
+//! from = 0.0                  # standard-DH rows of the base file)
+//! to = 3.0
+//! steps = 31
+//!
+//! [[grid]]
+//! param = "a3"
+//! from = 0.0
+//! to = 3.0
+//! steps = 31
+//!
+//! # or instead of [[grid]]:
+//! # [[robots]]
+//! # a2 = 1.0
+//! # a3 = 2.0
+//! ```
+
+use crate::robot::file::RobotFile;
+use crate::robot::{self, Convention, Robot};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use thiserror::Error;
+
+/// Errors of family files.
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum FamilyError {
+    /// Unreadable file.
+    #[error("{file}: cannot read: {source}")]
+    Io {
+        /// File.
+        file: String,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// Not valid TOML or not the schema.
+    #[error("{file}: {message}")]
+    Parse {
+        /// File.
+        file: String,
+        /// Parser message naming the key.
+        message: String,
+    },
+    /// Invalid value.
+    #[error("{file}: field `{field}`: {reason}")]
+    Invalid {
+        /// File.
+        file: String,
+        /// Field.
+        field: String,
+        /// Reason.
+        reason: String,
+    },
+    /// The base robot failed to load.
+    #[error("{file}: base robot: {source}")]
+    Base {
+        /// File.
+        file: String,
+        /// Cause.
+        source: robot::RobotError,
+    },
+}
+
+/// One swept parameter range.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Range {
+    /// Parameter name: `a<i>`, `d<i>`, `alpha<i>` or `offset<i>` (1-based joint).
+    pub param: String,
+    /// First value (m or rad).
+    pub from: f64,
+    /// Last value, included (m or rad).
+    pub to: f64,
+    /// Number of values (>= 1; 1 means `from` only).
+    pub steps: usize,
+}
+
+/// A family file.
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct FamilyFile {
+    /// Family name (used in outputs).
+    pub name: String,
+    /// Base robot: bundled name or path.
+    pub base: String,
+    /// Grid ranges (Cartesian product).
+    #[serde(default)]
+    pub grid: Vec<Range>,
+    /// Explicit parameter sets.
+    #[serde(default)]
+    pub robots: Vec<BTreeMap<String, f64>>,
+}
+
+/// A parsed family: the base file and the list of parameter sets.
+#[derive(Clone, Debug)]
+pub struct Family {
+    /// Family name.
+    pub name: String,
+    /// Where it was read from.
+    pub source: String,
+    /// The base robot's raw file (kept to rebuild members with changed DH rows).
+    base: RobotFile,
+    /// Parameter names, in column order.
+    pub params: Vec<String>,
+    /// One value vector per member, in `params` order.
+    pub members: Vec<Vec<f64>>,
+}
+
+fn parse_param(name: &str, n: usize) -> Option<(usize, &'static str)> {
+    for key in ["alpha", "offset", "a", "d"] {
+        if let Some(idx) = name.strip_prefix(key) {
+            if let Ok(i) = idx.parse::<usize>() {
+                if i >= 1 && i <= n {
+                    return Some((i - 1, key));
+                }
+            }
+        }
+    }
+    None
+}
+
+impl Family {
+    /// Read a family file.
+    pub fn load(path: &std::path::Path) -> Result<Family, FamilyError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| FamilyError::Io { file: file.clone(), source })?;
+        let dir = path.parent().unwrap_or(std::path::Path::new("."));
+        Family::parse(&text, &file, dir)
+    }
+
+    /// Parse family TOML text; relative base paths resolve against `dir`.
+    pub fn parse(text: &str, file: &str, dir: &std::path::Path) -> Result<Family, FamilyError> {
+        let ff: FamilyFile =
+            toml::from_str(text).map_err(|e| FamilyError::Parse { file: file.into(), message: e.to_string() })?;
+        let invalid = |field: &str, reason: String| FamilyError::Invalid { file: file.into(), field: field.into(), reason };
+        // The base as a raw robot file.
+        let (base_text, base_name) = if let Some((_, t)) = robot::BUNDLED.iter().find(|(n, _)| *n == ff.base) {
+            (t.to_string(), format!("bundled:{}", ff.base))
+        } else {
+            let p = dir.join(&ff.base);
+            let t = std::fs::read_to_string(&p).map_err(|e| invalid("base", format!("`{}`: {e}", p.display())))?;
+            (t, p.display().to_string())
+        };
+        let base = RobotFile::parse(&base_text, &base_name).map_err(|source| FamilyError::Base { file: file.into(), source })?;
+        base.build(&base_name).map_err(|source| FamilyError::Base { file: file.into(), source })?;
+        if base.convention != Convention::Dh {
+            return Err(invalid("base", "sweeps need a standard-DH base file".into()));
+        }
+        let n = base.joints.len();
+        if ff.grid.is_empty() == ff.robots.is_empty() {
+            return Err(invalid("grid", "give either [[grid]] ranges or [[robots]] entries (exactly one of them)".into()));
+        }
+        let (params, members) = if !ff.grid.is_empty() {
+            let mut params = Vec::new();
+            for (k, r) in ff.grid.iter().enumerate() {
+                let field = format!("grid[{k}].param");
+                if parse_param(&r.param, n).is_none() {
+                    return Err(invalid(&field, format!("`{}` is not a<i>, d<i>, alpha<i> or offset<i> with 1 <= i <= {n}", r.param)));
+                }
+                if params.contains(&r.param) {
+                    return Err(invalid(&field, format!("`{}` appears twice", r.param)));
+                }
+                if r.steps == 0 {
+                    return Err(invalid(&format!("grid[{k}].steps"), "must be >= 1".into()));
+                }
+                if !r.from.is_finite() || !r.to.is_finite() {
+                    return Err(invalid(&format!("grid[{k}].from"), "must be finite".into()));
+                }
+                params.push(r.param.clone());
+            }
+            let total: usize = ff.grid.iter().map(|r| r.steps).product();
+            if total > 50_000_000 {
+                return Err(invalid("grid", format!("{total} robots is more than 50 million")));
+            }
+            let mut members = Vec::with_capacity(total);
+            for idx in 0..total {
+                let mut rem = idx;
+                let mut v = vec![0.0; ff.grid.len()];
+                for (k, r) in ff.grid.iter().enumerate().rev() {
+                    let i = rem % r.steps;
+                    rem /= r.steps;
+                    v[k] = if r.steps == 1 { r.from } else { r.from + (r.to - r.from) * i as f64 / (r.steps - 1) as f64 };
+                }
+                members.push(v);
+            }
+            (params, members)
+        } else {
+            let params: Vec<String> = ff.robots[0].keys().cloned().collect();
+            for p in &params {
+                if parse_param(p, n).is_none() {
+                    return Err(invalid("robots[0]", format!("`{p}` is not a<i>, d<i>, alpha<i> or offset<i>")));
+                }
+            }
+            let mut members = Vec::new();
+            for (k, m) in ff.robots.iter().enumerate() {
+                let keys: Vec<String> = m.keys().cloned().collect();
+                if keys != params {
+                    return Err(invalid(&format!("robots[{k}]"), format!("has keys {keys:?}, expected {params:?} like robots[0]")));
+                }
+                let v: Vec<f64> = params.iter().map(|p| m[p]).collect();
+                if v.iter().any(|x| !x.is_finite()) {
+                    return Err(invalid(&format!("robots[{k}]"), "values must be finite".into()));
+                }
+                members.push(v);
+            }
+            (params, members)
+        };
+        Ok(Family { name: ff.name, source: file.into(), base, params, members })
+    }
+
+    /// Number of members.
+    pub fn len(&self) -> usize {
+        self.members.len()
+    }
+
+    /// Whether the family is empty.
+    pub fn is_empty(&self) -> bool {
+        self.members.is_empty()
+    }
+
+    /// Build member `idx` as a robot (its name is `family#idx`).
+    pub fn robot(&self, idx: usize) -> Result<Robot, robot::RobotError> {
+        let mut f = self.base.clone();
+        let n = f.joints.len();
+        for (p, &v) in self.params.iter().zip(&self.members[idx]) {
+            let (j, key) = parse_param(p, n).expect("validated on load");
+            let num = robot::file::Num::Value(v);
+            match key {
+                "a" => f.joints[j].a = num,
+                "d" => f.joints[j].d = num,
+                "alpha" => f.joints[j].alpha = num,
+                _ => f.joints[j].offset = Some(num),
+            }
+        }
+        f.name = format!("{}#{idx}", self.name);
+        f.build(&format!("{}#{idx}", self.source))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grid_enumerates_in_row_major_order() {
+        let text = r#"
+name = "t"
+base = "orth3r"
+[[grid]]
+param = "a2"
+from = 0.0
+to = 1.0
+steps = 3
+[[grid]]
+param = "a3"
+from = 2.0
+to = 3.0
+steps = 2
+"#;
+        let f = Family::parse(text, "t.toml", std::path::Path::new(".")).unwrap();
+        assert_eq!(f.len(), 6);
+        assert_eq!(f.members[0], vec![0.0, 2.0]);
+        assert_eq!(f.members[1], vec![0.0, 3.0]);
+        assert_eq!(f.members[5], vec![1.0, 3.0]);
+        let r = f.robot(5).unwrap();
+        let (_, rows) = r.dh.as_ref().unwrap();
+        assert_eq!(rows[1].a, 1.0);
+        assert_eq!(rows[2].a, 3.0);
+    }
+
+    #[test]
+    fn bad_family_files_name_the_field() {
+        let cases = [
+            ("name = \"t\"\nbase = \"orth3r\"\n[[grid]]\nparam = \"b2\"\nfrom = 0.0\nto = 1.0\nsteps = 2\n", "grid[0].param"),
+            ("name = \"t\"\nbase = \"orth3r\"\n[[grid]]\nparam = \"a2\"\nfrom = 0.0\nto = 1.0\nsteps = 0\n", "steps"),
+            ("name = \"t\"\nbase = \"orth3r\"\n", "grid"),
+            ("name = \"t\"\nbase = \"nope\"\n[[robots]]\na2 = 1.0\n", "base"),
+            ("name = \"t\"\nbase = \"orth3r\"\nextra = 1\n[[robots]]\na2 = 1.0\n", "extra"),
+            ("name = \"t\"\nbase = \"orth3r\"\n[[robots]]\na2 = 1.0\n[[robots]]\na3 = 1.0\n", "robots[1]"),
+        ];
+        for (text, word) in cases {
+            let e = Family::parse(text, "t.toml", std::path::Path::new(".")).unwrap_err().to_string();
+            assert!(e.contains(word) && e.contains("t.toml"), "`{e}` lacks `{word}`");
+        }
+    }
+}

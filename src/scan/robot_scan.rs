@@ -1,0 +1,374 @@
+//! Workspace-wide cuspidality scan of one robot.
+//!
+//! One aspect map, then poses sampled through the FK of configurations drawn uniformly and
+//! densely near the component boundaries (where the regions with more IKS are thinnest, next to
+//! the cusps), every IKS of each pose located in the map. The robot is cuspidal (at this `eps`,
+//! in this domain) when some pose has two IKS in one component; the witness pair is then joined
+//! by a densely re-checked path. For 3R robots the independent cusp verdict
+//! ([`super::cusps`]) is reported beside it, and disagreement is flagged.
+
+use super::cusps::{find_cusps, CuspSettings, CuspVerdict};
+use crate::aspects::{self, AspectError, AspectMap, AspectSettings, Domain, Evidence, PathSettings};
+use crate::ik::{self, IkSettings, Target};
+use crate::kinematics::{self, det_j_gradient, scaled_det};
+use crate::robot::{Robot, Task};
+use rand::{Rng, SeedableRng};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+
+/// Settings of a scan. Every field has a documented default.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct ScanSettings {
+    /// Aspect-map settings (domain, eps, resolution, certified, ...). Default: the
+    /// [`AspectSettings`] defaults (domain `limits`, eps 1e-3, 256 cells per joint).
+    pub aspects: AspectSettings,
+    /// Number of sampled poses. Default 2000.
+    pub poses: usize,
+    /// Fraction of the poses drawn next to a component boundary. Default 0.5.
+    pub boundary_fraction: f64,
+    /// Seed of every random choice. Default 1.
+    pub seed: u64,
+    /// Stop sampling after this many poses admitting a change have been found (0 = never;
+    /// the fraction is then over the poses actually sampled). Default 0.
+    pub stop_after: usize,
+    /// Compute the cusp verdict for 3R robots. Default true.
+    pub cusp_verdict: bool,
+    /// Cusp-search settings.
+    pub cusps: CuspSettings,
+    /// IK settings.
+    pub ik: IkSettings,
+    /// Path settings for the witness.
+    pub path: PathSettings,
+}
+
+impl Default for ScanSettings {
+    fn default() -> Self {
+        ScanSettings {
+            aspects: AspectSettings::default(),
+            poses: 2000,
+            boundary_fraction: 0.5,
+            seed: 1,
+            stop_after: 0,
+            cusp_verdict: true,
+            cusps: CuspSettings::default(),
+            ik: IkSettings::default(),
+            path: PathSettings::default(),
+        }
+    }
+}
+
+/// A verified nonsingular assembly-mode change.
+#[derive(Clone, Debug, Serialize)]
+pub struct Witness {
+    /// The sampled configuration whose pose was used.
+    pub sample: Vec<f64>,
+    /// Tool position (m).
+    pub position: [f64; 3],
+    /// Tool roll-pitch-yaw (rad), pose tasks.
+    pub rpy: Option<[f64; 3]>,
+    /// First IKS.
+    pub q_a: Vec<f64>,
+    /// Second IKS, same component.
+    pub q_b: Vec<f64>,
+    /// Their component.
+    pub component: u32,
+    /// The verified path (waypoints, rad).
+    pub path: Vec<Vec<f64>>,
+    /// Path length (rad, Euclidean in joint space).
+    pub path_length: f64,
+    /// Minimum `mu` found by the dense re-check along the path.
+    pub min_mu: f64,
+}
+
+/// Result of a scan.
+#[derive(Clone, Debug, Serialize)]
+pub struct ScanReport {
+    /// Robot name.
+    pub robot: String,
+    /// Domain of the map.
+    pub domain: Domain,
+    /// Threshold on mu.
+    pub eps: f64,
+    /// Evidence the map verdict rests on (grid, certified, roadmap).
+    pub mode: Evidence,
+    /// Some sampled pose has two IKS in one component, joined by a verified path.
+    pub cuspidal: bool,
+    /// The witness, when cuspidal.
+    pub witness: Option<Witness>,
+    /// Poses sampled.
+    pub poses: usize,
+    /// Poses with at least two IKS in one component.
+    pub poses_with_change: usize,
+    /// `poses_with_change / poses`.
+    pub change_fraction: f64,
+    /// Largest number of IKS of one sampled pose sharing one component.
+    pub max_iks_per_aspect: usize,
+    /// Largest number of distinct IKS (mod 2 pi) of a sampled pose.
+    pub max_iks: usize,
+    /// Components with sign +1.
+    pub components_pos: usize,
+    /// Components with sign -1.
+    pub components_neg: usize,
+    /// Histogram: poses by number of distinct IKS (index = count).
+    pub iks_histogram: Vec<usize>,
+    /// The cusp verdict (3R robots).
+    pub cusp: Option<CuspVerdict>,
+    /// Map verdict and cusp verdict disagree (3R, generic robots only).
+    pub disagreement: Option<bool>,
+    /// Wall time (s).
+    pub seconds: f64,
+    /// Notes (e.g. witness candidates whose path failed its re-check).
+    pub notes: Vec<String>,
+}
+
+/// Errors of a scan.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ScanError {
+    /// The aspect map could not be built.
+    #[error("aspect map: {0}")]
+    Aspects(#[from] AspectError),
+    /// Bad settings.
+    #[error("scan settings: {0}")]
+    Settings(String),
+}
+
+/// Draw one configuration uniformly in the domain.
+fn uniform(robot: &Robot, domain: Domain, rng: &mut impl Rng) -> Vec<f64> {
+    (0..robot.dof())
+        .map(|i| {
+            let (lo, hi) = match domain {
+                Domain::Torus => (-std::f64::consts::PI, std::f64::consts::PI),
+                Domain::Limits => robot.sampling_range(i),
+            };
+            rng.random_range(lo..hi)
+        })
+        .collect()
+}
+
+/// Move `q` onto `det J = 0` by Newton along the gradient, then step off by a random signed
+/// offset of 1e-3 .. 0.05 rad along the gradient: a configuration next to a boundary.
+fn near_boundary(robot: &Robot, mut q: Vec<f64>, rng: &mut impl Rng) -> Option<Vec<f64>> {
+    for _ in 0..30 {
+        let (d, g) = det_j_gradient(robot, &q);
+        let gn2: f64 = g.iter().take(robot.dof()).map(|x| x * x).sum();
+        if gn2 < 1e-24 {
+            return None;
+        }
+        let step = d / gn2;
+        let mut big = 0.0f64;
+        for i in 0..robot.dof() {
+            q[i] -= step * g[i];
+            big = big.max((step * g[i]).abs());
+        }
+        if big > 1.0 {
+            return None;
+        }
+        if d.abs() < 1e-12 {
+            break;
+        }
+    }
+    let (_, g) = det_j_gradient(robot, &q);
+    let gn = g.iter().take(robot.dof()).map(|x| x * x).sum::<f64>().sqrt();
+    let off = rng.random_range(1e-3..0.05) * if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+    for i in 0..robot.dof() {
+        q[i] += off * g[i] / gn;
+    }
+    Some(q)
+}
+
+/// Per-pose outcome.
+struct PoseOutcome {
+    sample: Vec<f64>,
+    distinct: usize,
+    max_share: usize,
+    pair: Option<(Vec<f64>, Vec<f64>, u32)>,
+}
+
+fn analyse_pose(robot: &Robot, map: &dyn AspectMap, sample: Vec<f64>, settings: &ScanSettings) -> Option<PoseOutcome> {
+    let t = kinematics::fk(robot, &sample);
+    let target = match robot.task {
+        Task::Position => Target::Position(t.pos),
+        Task::Pose => Target::Pose(t),
+    };
+    let res = ik::solve(robot, &target, &settings.ik).ok()?;
+    let distinct = res.solutions.len();
+    let all = match map.domain() {
+        Domain::Torus => res.solutions.clone(),
+        Domain::Limits => ik::with_copies(robot, &res.solutions),
+    };
+    let mut by_comp: HashMap<u32, Vec<usize>> = HashMap::new();
+    for (k, s) in all.iter().enumerate() {
+        if let Ok(loc) = map.locate(&s.q) {
+            if let Some(c) = loc.component() {
+                by_comp.entry(c).or_default().push(k);
+            }
+        }
+    }
+    let mut max_share = 0;
+    let mut pair = None;
+    for (c, ks) in &by_comp {
+        // Count distinct IKS (mod 2 pi) in the component: copies of one IKS do not count twice.
+        let mut bases: Vec<usize> = ks.iter().map(|&k| all[k].copies_of.unwrap_or(k)).collect();
+        bases.sort_unstable();
+        bases.dedup();
+        if bases.len() > max_share {
+            max_share = bases.len();
+        }
+        if bases.len() >= 2 && pair.is_none() {
+            // Two IKS that are different solutions (not 2 pi copies of one).
+            let a = ks[0];
+            let base_a = all[a].copies_of.unwrap_or(a);
+            if let Some(&b) = ks.iter().find(|&&k| all[k].copies_of.unwrap_or(k) != base_a) {
+                pair = Some((all[a].q.clone(), all[b].q.clone(), *c));
+            }
+        }
+    }
+    Some(PoseOutcome { sample, distinct, max_share, pair })
+}
+
+/// Scan one robot.
+pub fn scan_robot(robot: &Robot, settings: &ScanSettings) -> Result<ScanReport, ScanError> {
+    let t0 = std::time::Instant::now();
+    if settings.poses == 0 {
+        return Err(ScanError::Settings("poses must be >= 1".into()));
+    }
+    if !(0.0..=1.0).contains(&settings.boundary_fraction) {
+        return Err(ScanError::Settings("boundary_fraction must be in [0, 1]".into()));
+    }
+    let map = aspects::build(robot, &settings.aspects)?;
+    let comps = map.components();
+    let components_pos = comps.iter().filter(|c| c.sign > 0).count();
+    let components_neg = comps.iter().filter(|c| c.sign < 0).count();
+    let domain = map.domain();
+    // Samples: deterministic per index (a seed per sample), so results do not depend on the
+    // thread count.
+    let n_boundary = (settings.poses as f64 * settings.boundary_fraction).round() as usize;
+    let samples: Vec<Vec<f64>> = (0..settings.poses)
+        .map(|k| {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(settings.seed.wrapping_mul(0x9E37_79B9).wrapping_add(k as u64));
+            let q = uniform(robot, domain, &mut rng);
+            if k < n_boundary {
+                near_boundary(robot, q.clone(), &mut rng).unwrap_or(q)
+            } else {
+                q
+            }
+        })
+        .collect();
+    let outcomes: Vec<PoseOutcome> = samples
+        .into_par_iter()
+        .filter_map(|q| {
+            // Samples outside the domain's admissible set still give valid poses.
+            let _ = scaled_det(robot, &q);
+            analyse_pose(robot, map.as_map(), q, settings)
+        })
+        .collect();
+    let mut notes = Vec::new();
+    let mut hist = vec![0usize; 17];
+    let mut with_change = 0;
+    let mut max_share = 0;
+    let mut max_iks = 0;
+    for o in &outcomes {
+        let d = o.distinct.min(16);
+        hist[d] += 1;
+        max_iks = max_iks.max(o.distinct);
+        max_share = max_share.max(o.max_share);
+        if o.pair.is_some() {
+            with_change += 1;
+        }
+    }
+    while hist.len() > 1 && *hist.last().unwrap() == 0 {
+        hist.pop();
+    }
+    // Witness: the first candidate pair whose path passes the dense re-check.
+    let mut witness = None;
+    for o in outcomes.iter().filter(|o| o.pair.is_some()).take(20) {
+        let (qa, qb, c) = o.pair.clone().unwrap();
+        match map.path(&qa, &qb, &settings.path) {
+            Ok(p) if p.connected() => {
+                let t = kinematics::fk(robot, &o.sample);
+                witness = Some(Witness {
+                    sample: o.sample.clone(),
+                    position: [t.pos.x, t.pos.y, t.pos.z],
+                    rpy: (robot.task == Task::Pose).then(|| t.rpy()),
+                    q_a: qa,
+                    q_b: qb,
+                    component: c,
+                    path: p.waypoints.clone(),
+                    path_length: p.length,
+                    min_mu: p.min_mu,
+                });
+                break;
+            }
+            Ok(p) => notes.push(format!("witness candidate rejected: {}", p.reason)),
+            Err(e) => notes.push(format!("witness candidate rejected: {e}")),
+        }
+    }
+    let cusp = if settings.cusp_verdict && robot.task == Task::Position {
+        find_cusps(robot, &settings.cusps)
+    } else {
+        None
+    };
+    let cuspidal = witness.is_some();
+    let disagreement = cusp.as_ref().filter(|c| c.genericity.is_generic()).map(|c| c.cuspidal != cuspidal);
+    let poses = outcomes.len();
+    Ok(ScanReport {
+        robot: robot.name.clone(),
+        domain,
+        eps: settings.aspects.eps,
+        mode: map.evidence(),
+        cuspidal,
+        witness,
+        poses,
+        poses_with_change: with_change,
+        change_fraction: if poses > 0 { with_change as f64 / poses as f64 } else { 0.0 },
+        max_iks_per_aspect: max_share,
+        max_iks,
+        components_pos,
+        components_neg,
+        iks_histogram: hist,
+        cusp,
+        disagreement,
+        seconds: t0.elapsed().as_secs_f64(),
+        notes,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::robot::bundled;
+
+    fn settings(domain: Domain, poses: usize) -> ScanSettings {
+        let mut s = ScanSettings::default();
+        s.aspects.domain = domain;
+        s.aspects.resolution = vec![256];
+        s.poses = poses;
+        s
+    }
+
+    #[test]
+    fn paper_3r_robots_are_cuspidal_with_verified_witnesses() {
+        for name in ["orth3r", "nonorth3r"] {
+            let r = bundled(name).unwrap();
+            let rep = scan_robot(&r, &settings(Domain::Torus, 60)).unwrap();
+            assert!(rep.cuspidal, "{name}: {:?}", rep.notes);
+            assert_eq!(rep.disagreement, Some(false), "{name}: map and cusp verdicts disagree");
+            let w = rep.witness.as_ref().unwrap();
+            assert!(w.min_mu >= rep.eps, "{name}: witness path min mu {} < eps", w.min_mu);
+            // The two IKS reach the same tool point and are different solutions.
+            let pa = kinematics::fk(&r, &w.q_a).pos;
+            let pb = kinematics::fk(&r, &w.q_b).pos;
+            assert!((pa - pb).norm() < 1e-9);
+            assert!(crate::math::torus_distance(&w.q_a, &w.q_b) > 1e-3);
+            // Both ends have the same det J sign, and every waypoint keeps it.
+            let s = scaled_det(&r, &w.q_a).signum();
+            for q in &w.path {
+                assert!(s * scaled_det(&r, q) >= rep.eps * 0.999, "{name}: waypoint leaves the aspect");
+            }
+            assert!(rep.max_iks_per_aspect >= 2 && rep.max_iks == 4, "{name}: {rep:?}");
+        }
+    }
+}

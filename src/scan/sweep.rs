@@ -1,0 +1,327 @@
+//! Resumable, shardable sweeps over a robot [`Family`], writing one CSV row per robot.
+//!
+//! The CSV starts with a comment line `# family=<name> members=<N> shard=<i>/<n>` and a header
+//! `index,<params...>,<result columns...>`. Rows are appended (and flushed) as robots finish, in
+//! completion order; `--resume` reads the rows already present and skips those indices, so an
+//! interrupted sweep resumes without repeating work (a torn last line is discarded). A shard
+//! `i/n` (0-based) takes the members with `index % n == i`. [`merge`] joins shard files,
+//! checking that every index appears exactly once and that the columns agree.
+
+use super::family::Family;
+use crate::robot::Robot;
+use rayon::prelude::*;
+use std::collections::BTreeMap;
+use std::io::{BufRead, Write};
+use std::path::Path;
+use std::sync::Mutex;
+use thiserror::Error;
+
+/// Errors of sweeps and merges.
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum SweepError {
+    /// I/O on the output file.
+    #[error("{file}: {source}")]
+    Io {
+        /// File.
+        file: String,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// An existing or input CSV does not match this sweep.
+    #[error("{file}: {reason}")]
+    Mismatch {
+        /// File.
+        file: String,
+        /// What differs.
+        reason: String,
+    },
+    /// Bad shard specification.
+    #[error("shard `{0}`: expected i/n with 0 <= i < n")]
+    Shard(String),
+}
+
+/// A deterministic slice of a sweep: members with `index % count == index_of_shard`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Shard {
+    /// This shard (0-based, as scheduler array indices).
+    pub index: usize,
+    /// Number of shards.
+    pub count: usize,
+}
+
+impl Shard {
+    /// The whole sweep.
+    pub const ALL: Shard = Shard { index: 0, count: 1 };
+
+    /// Parse `i/n`.
+    pub fn parse(s: &str) -> Result<Shard, SweepError> {
+        let (a, b) = s.split_once('/').ok_or_else(|| SweepError::Shard(s.into()))?;
+        let index: usize = a.trim().parse().map_err(|_| SweepError::Shard(s.into()))?;
+        let count: usize = b.trim().parse().map_err(|_| SweepError::Shard(s.into()))?;
+        if count == 0 || index >= count {
+            return Err(SweepError::Shard(s.into()));
+        }
+        Ok(Shard { index, count })
+    }
+
+    /// Whether member `idx` belongs to this shard.
+    pub fn contains(&self, idx: usize) -> bool {
+        idx % self.count == self.index
+    }
+}
+
+/// Result columns of one robot: `(column name, value)` in a fixed order.
+pub type Row = Vec<(String, String)>;
+
+fn io(file: &Path) -> impl Fn(std::io::Error) -> SweepError + '_ {
+    move |source| SweepError::Io { file: file.display().to_string(), source }
+}
+
+/// Read the indices already present in a sweep CSV (for resuming), checking its header.
+fn existing(path: &Path, header: &str) -> Result<(Vec<usize>, bool), SweepError> {
+    let f = std::fs::File::open(path).map_err(io(path))?;
+    let mut done = Vec::new();
+    let mut lines = std::io::BufReader::new(f).lines();
+    let _comment = lines.next();
+    match lines.next() {
+        Some(Ok(h)) if h == header => {}
+        Some(Ok(h)) => {
+            return Err(SweepError::Mismatch {
+                file: path.display().to_string(),
+                reason: format!("header `{h}` differs from this sweep's `{header}`"),
+            })
+        }
+        _ => return Ok((done, true)),
+    }
+    let ncols = header.split(',').count();
+    let mut torn = false;
+    for l in lines {
+        let l = l.map_err(io(path))?;
+        let cols: Vec<&str> = l.split(',').collect();
+        if cols.len() != ncols {
+            torn = true; // interrupted write: discarded and rewritten below
+            continue;
+        }
+        if let Ok(i) = cols[0].parse() {
+            done.push(i);
+        }
+    }
+    Ok((done, torn))
+}
+
+/// Run `verdict` on every member of `family` in `shard`, appending rows to `out`.
+///
+/// `columns` names the result columns `verdict` returns (in order). With `resume`, rows
+/// already in `out` are kept and skipped; without it, `out` is overwritten. `progress` is called
+/// after each robot with (done, total). Returns the number of robots computed in this call.
+pub fn run_sweep<F>(
+    family: &Family,
+    columns: &[&str],
+    verdict: F,
+    out: &Path,
+    shard: Shard,
+    resume: bool,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<usize, SweepError>
+where
+    F: Fn(&Robot) -> Row + Sync,
+{
+    let header = std::iter::once("index".to_string())
+        .chain(family.params.iter().cloned())
+        .chain(columns.iter().map(|c| c.to_string()))
+        .collect::<Vec<_>>()
+        .join(",");
+    let comment = format!("# family={} members={} shard={}/{}", family.name, family.len(), shard.index, shard.count);
+    let mut done: Vec<usize> = Vec::new();
+    if resume && out.exists() {
+        let (d, torn) = existing(out, &header)?;
+        done = d;
+        if torn {
+            // Rewrite the file without the torn line (atomically).
+            let text = std::fs::read_to_string(out).map_err(io(out))?;
+            let ncols = header.split(',').count();
+            let mut keep = String::new();
+            for (k, l) in text.lines().enumerate() {
+                if k < 2 || l.split(',').count() == ncols {
+                    keep.push_str(l);
+                    keep.push('\n');
+                }
+            }
+            let tmp = out.with_extension("csv.tmp");
+            std::fs::write(&tmp, keep).map_err(io(&tmp))?;
+            std::fs::rename(&tmp, out).map_err(io(out))?;
+        }
+    }
+    if !(resume && out.exists()) {
+        if let Some(p) = out.parent() {
+            if !p.as_os_str().is_empty() {
+                std::fs::create_dir_all(p).map_err(io(p))?;
+            }
+        }
+        std::fs::write(out, format!("{comment}\n{header}\n")).map_err(io(out))?;
+    }
+    done.sort_unstable();
+    let todo: Vec<usize> = (0..family.len()).filter(|&i| shard.contains(i) && done.binary_search(&i).is_err()).collect();
+    let total = todo.len();
+    let file = std::fs::OpenOptions::new().append(true).open(out).map_err(io(out))?;
+    let writer = Mutex::new((file, 0usize, None::<std::io::Error>));
+    todo.par_iter().for_each(|&idx| {
+        let params: Vec<String> = family.members[idx].iter().map(|v| format!("{v}")).collect();
+        let row = match family.robot(idx) {
+            Ok(r) => verdict(&r),
+            Err(e) => columns
+                .iter()
+                .enumerate()
+                .map(|(k, c)| (c.to_string(), if k == 0 { format!("error: {}", e.to_string().replace(',', ";")) } else { String::new() }))
+                .collect(),
+        };
+        debug_assert_eq!(row.len(), columns.len());
+        let values: Vec<String> = row.into_iter().map(|(_, v)| v.replace(',', ";")).collect();
+        let line = format!("{idx},{},{}\n", params.join(","), values.join(","));
+        let mut w = writer.lock().unwrap();
+        if w.2.is_none() {
+            if let Err(e) = w.0.write_all(line.as_bytes()).and_then(|_| w.0.flush()) {
+                w.2 = Some(e);
+            }
+        }
+        w.1 += 1;
+        progress(w.1, total);
+    });
+    let (_, n, err) = writer.into_inner().unwrap();
+    if let Some(e) = err {
+        return Err(io(out)(e));
+    }
+    Ok(n)
+}
+
+/// A parsed sweep CSV: header columns and rows keyed by index.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SweepTable {
+    /// Family name from the comment line.
+    pub family: String,
+    /// Number of family members from the comment line.
+    pub members: usize,
+    /// Column names (first is `index`).
+    pub header: Vec<String>,
+    /// Rows by index (all columns as text, including the index).
+    pub rows: BTreeMap<usize, Vec<String>>,
+}
+
+/// Read a sweep CSV.
+pub fn read_table(path: &Path) -> Result<SweepTable, SweepError> {
+    let text = std::fs::read_to_string(path).map_err(io(path))?;
+    let file = path.display().to_string();
+    let mut lines = text.lines();
+    let comment = lines.next().unwrap_or("");
+    let get = |key: &str| comment.split_whitespace().find_map(|t| t.strip_prefix(key)).map(str::to_string);
+    let family = get("family=").ok_or_else(|| SweepError::Mismatch { file: file.clone(), reason: "no `# family=` line".into() })?;
+    let members: usize = get("members=").and_then(|m| m.parse().ok()).ok_or_else(|| SweepError::Mismatch {
+        file: file.clone(),
+        reason: "no `members=` in the comment line".into(),
+    })?;
+    let header: Vec<String> = lines.next().unwrap_or("").split(',').map(str::to_string).collect();
+    let mut rows = BTreeMap::new();
+    for l in lines {
+        let cols: Vec<String> = l.split(',').map(str::to_string).collect();
+        if cols.len() != header.len() {
+            continue;
+        }
+        let idx: usize = cols[0]
+            .parse()
+            .map_err(|_| SweepError::Mismatch { file: file.clone(), reason: format!("bad index `{}`", cols[0]) })?;
+        if rows.insert(idx, cols).is_some() {
+            return Err(SweepError::Mismatch { file: file.clone(), reason: format!("index {idx} appears twice") });
+        }
+    }
+    Ok(SweepTable { family, members, header, rows })
+}
+
+/// Merge shard CSVs into one file sorted by index; every member must appear exactly once.
+pub fn merge(inputs: &[&Path], out: &Path) -> Result<SweepTable, SweepError> {
+    let mut merged: Option<SweepTable> = None;
+    for p in inputs {
+        let t = read_table(p)?;
+        match &mut merged {
+            None => merged = Some(t),
+            Some(m) => {
+                let file = p.display().to_string();
+                if t.header != m.header || t.family != m.family || t.members != m.members {
+                    return Err(SweepError::Mismatch { file, reason: "family, member count or columns differ from the first input".into() });
+                }
+                for (k, v) in t.rows {
+                    if m.rows.insert(k, v).is_some() {
+                        return Err(SweepError::Mismatch { file, reason: format!("index {k} appears in more than one input") });
+                    }
+                }
+            }
+        }
+    }
+    let m = merged.ok_or_else(|| SweepError::Mismatch { file: out.display().to_string(), reason: "no inputs".into() })?;
+    let missing: Vec<usize> = (0..m.members).filter(|i| !m.rows.contains_key(i)).take(10).collect();
+    if !missing.is_empty() {
+        return Err(SweepError::Mismatch {
+            file: out.display().to_string(),
+            reason: format!("incomplete: {} of {} members present, first missing {missing:?}", m.rows.len(), m.members),
+        });
+    }
+    let mut text = format!("# family={} members={} shard=0/1\n{}\n", m.family, m.members, m.header.join(","));
+    for v in m.rows.values() {
+        text.push_str(&v.join(","));
+        text.push('\n');
+    }
+    let tmp = out.with_extension("csv.tmp");
+    std::fs::write(&tmp, text).map_err(io(&tmp))?;
+    std::fs::rename(&tmp, out).map_err(io(out))?;
+    Ok(m)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn family() -> Family {
+        let text = "name = \"t\"\nbase = \"orth3r\"\n[[grid]]\nparam = \"a2\"\nfrom = 0.5\nto = 2.5\nsteps = 7\n[[grid]]\nparam = \"a3\"\nfrom = 0.5\nto = 2.0\nsteps = 3\n";
+        Family::parse(text, "t.toml", Path::new(".")).unwrap()
+    }
+
+    fn verdict(r: &Robot) -> Row {
+        let q = [0.1, 0.2, 0.3];
+        vec![("det".into(), format!("{:.12}", crate::kinematics::det_j(r, &q)))]
+    }
+
+    #[test]
+    fn shards_merge_to_the_full_sweep_and_resume_is_idempotent() {
+        let dir = std::env::temp_dir().join(format!("cuspidal-sweep-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f = family();
+        let full = dir.join("full.csv");
+        run_sweep(&f, &["det"], verdict, &full, Shard::ALL, false, &|_, _| {}).unwrap();
+        let mut parts = Vec::new();
+        for i in 0..3 {
+            let p = dir.join(format!("s{i}.csv"));
+            run_sweep(&f, &["det"], verdict, &p, Shard { index: i, count: 3 }, false, &|_, _| {}).unwrap();
+            parts.push(p);
+        }
+        let merged = dir.join("merged.csv");
+        let refs: Vec<&Path> = parts.iter().map(|p| p.as_path()).collect();
+        let m = merge(&refs, &merged).unwrap();
+        assert_eq!(m.rows, read_table(&full).unwrap().rows);
+        // Missing shard: merge refuses.
+        assert!(merge(&refs[..2], &dir.join("bad.csv")).is_err());
+        // Duplicate shard: merge refuses.
+        assert!(merge(&[refs[0], refs[0], refs[1], refs[2]], &dir.join("bad.csv")).is_err());
+        // Interrupted sweep: keep the first 5 rows and a torn line, then resume.
+        let text = std::fs::read_to_string(&full).unwrap();
+        let kept: Vec<&str> = text.lines().take(2 + 5).collect();
+        let partial = dir.join("partial.csv");
+        std::fs::write(&partial, format!("{}\n17,2.5,1", kept.join("\n"))).unwrap();
+        let n = run_sweep(&f, &["det"], verdict, &partial, Shard::ALL, true, &|_, _| {}).unwrap();
+        assert_eq!(n, f.len() - 5);
+        assert_eq!(read_table(&partial).unwrap().rows, read_table(&full).unwrap().rows);
+        // Resuming a complete sweep computes nothing.
+        assert_eq!(run_sweep(&f, &["det"], verdict, &partial, Shard::ALL, true, &|_, _| {}).unwrap(), 0);
+        assert!(Shard::parse("3/3").is_err() && Shard::parse("1/0").is_err() && Shard::parse("x").is_err());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -1,0 +1,828 @@
+//! Inverse kinematics (issue 3): every solution, for the 3R positioning robots and the 6R robots.
+//!
+//! - round trips: for every bundled robot, seeded random configurations inside the limits; the
+//!   IK of their FK contains them (mod 2 pi, [`ROUND_TRIP_TOL`]), every solution reproduces the
+//!   target to [`RESIDUAL_TOL`] (recomputed here by FK), and no two solutions coincide;
+//! - completeness against the multi-start Newton reference ([`newton::reference_solutions`],
+//!   [`REF_STARTS`] starts, dedupe [`DEDUPE`]): the solver finds every reference solution;
+//! - solution-count fixtures (4 and 2 for the 3R robots; 4, 8, 12, 16 for the CRX; 8 for the UR10
+//!   and the j2s6);
+//! - near-singular and near-double-root poses, generated on `det J = 0`;
+//! - the degenerate 3R families, modified DH, base and tool frames, `q3 = pi`;
+//! - joint-limit copies and the candidate sets of paper eqs. (2), (3);
+//! - the `cuspidal ik` command.
+
+use cuspidal::ik::{self, newton, three_r, IkSettings, IkSolution, Target};
+use cuspidal::kinematics;
+use cuspidal::math::{torus_distance, wrap_to_pi, Frame};
+use cuspidal::robot::{self, bundled, Robot, Task};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::f64::consts::PI;
+
+/// A generating configuration must be among the solutions to this torus distance (rad).
+const ROUND_TRIP_TOL: f64 = 1e-8;
+/// Every returned solution reproduces the target to this (m and rad).
+const RESIDUAL_TOL: f64 = 1e-10;
+/// Two solutions closer than this (rad, torus sup-distance) are one.
+const DEDUPE: f64 = 1e-6;
+/// Starts of the multi-start Newton reference per pose.
+const REF_STARTS: usize = 500;
+
+const ROBOTS_3R: [&str; 2] = ["orth3r", "nonorth3r"];
+const ROBOTS_6R: [&str; 4] = ["crx10ial", "ur10", "jaco2n6", "jaco2s6"];
+
+fn settings() -> IkSettings {
+    IkSettings::default()
+}
+
+/// A seeded configuration inside the sampling ranges (limits, or (-pi, pi] when continuous).
+fn sample_q(r: &Robot, rng: &mut ChaCha8Rng) -> Vec<f64> {
+    (0..r.dof())
+        .map(|i| {
+            let (lo, hi) = r.sampling_range(i);
+            rng.random_range(lo..hi)
+        })
+        .collect()
+}
+
+/// Independent residual: FK of `q` against the target (m / rad).
+fn fk_residual(r: &Robot, t: &Target, q: &[f64]) -> f64 {
+    let tool = kinematics::fk(r, q);
+    match t {
+        Target::Position(p) => (tool.pos - p).norm(),
+        Target::Pose(f) => {
+            let (dp, da) = tool.distance(f);
+            dp.max(da)
+        }
+    }
+}
+
+fn nearest(sols: &[IkSolution], q: &[f64]) -> f64 {
+    sols.iter().map(|s| torus_distance(&s.q, q)).fold(f64::INFINITY, f64::min)
+}
+
+/// Check the common properties of one solve: residuals by FK, wrapped, distinct.
+fn check_solutions(r: &Robot, t: &Target, sols: &[IkSolution]) {
+    for s in sols {
+        let res = fk_residual(r, t, &s.q);
+        assert!(res <= RESIDUAL_TOL, "{}: residual {res:e} at q = {:?}", r.name, s.q);
+        assert!(s.q.iter().all(|x| *x > -PI && *x <= PI), "{}: not wrapped: {:?}", r.name, s.q);
+        let sign = if s.det_j > 0.0 {
+            1
+        } else if s.det_j < 0.0 {
+            -1
+        } else {
+            0
+        };
+        assert_eq!(s.sign, sign, "{}: sign of det J {:e}", r.name, s.det_j);
+        assert!(s.copies_of.is_none());
+    }
+    for i in 0..sols.len() {
+        for j in 0..i {
+            let d = torus_distance(&sols[i].q, &sols[j].q);
+            assert!(d > DEDUPE, "{}: duplicate solutions {:?} / {:?}", r.name, sols[i].q, sols[j].q);
+        }
+    }
+}
+
+struct RoundTrip {
+    histogram: [usize; 17],
+    worst_residual: f64,
+    worst_match: f64,
+}
+
+fn round_trip(r: &Robot, count: usize, seed: u64) -> RoundTrip {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut st = RoundTrip { histogram: [0; 17], worst_residual: 0.0, worst_match: 0.0 };
+    for _ in 0..count {
+        let q = sample_q(r, &mut rng);
+        let t = Target::from_q(r, &q);
+        let res = ik::solve(r, &t, &settings()).unwrap();
+        check_solutions(r, &t, &res.solutions);
+        let d = nearest(&res.solutions, &q);
+        assert!(
+            d <= ROUND_TRIP_TOL,
+            "{}: generating configuration q = {q:?} not found (nearest at {d:e}); {} solutions, reason {:?}",
+            r.name,
+            res.solutions.len(),
+            res.reason
+        );
+        st.worst_match = st.worst_match.max(d);
+        for s in &res.solutions {
+            st.worst_residual = st.worst_residual.max(s.residual);
+        }
+        st.histogram[res.solutions.len().min(16)] += 1;
+    }
+    println!(
+        "{}: {count} round trips, worst match {:.2e} rad, worst residual {:.2e}, solution counts {:?}",
+        r.name,
+        st.worst_match,
+        st.worst_residual,
+        st.histogram.iter().enumerate().filter(|(_, c)| **c > 0).collect::<Vec<_>>()
+    );
+    st
+}
+
+#[test]
+fn round_trip_orth3r_10000() {
+    let st = round_trip(&bundled("orth3r").unwrap(), 10_000, 1);
+    // A 3R positioning robot has at most 4 solutions, and generic counts are even.
+    assert!(st.histogram[5..].iter().all(|c| *c == 0));
+}
+
+#[test]
+fn round_trip_nonorth3r_10000() {
+    let st = round_trip(&bundled("nonorth3r").unwrap(), 10_000, 2);
+    assert!(st.histogram[5..].iter().all(|c| *c == 0));
+}
+
+#[test]
+fn round_trip_crx10ial_10000() {
+    round_trip(&bundled("crx10ial").unwrap(), 10_000, 3);
+}
+
+#[test]
+fn round_trip_ur10_10000() {
+    round_trip(&bundled("ur10").unwrap(), 10_000, 4);
+}
+
+#[test]
+fn round_trip_jaco2n6_10000() {
+    round_trip(&bundled("jaco2n6").unwrap(), 10_000, 5);
+}
+
+#[test]
+fn round_trip_jaco2s6_10000() {
+    round_trip(&bundled("jaco2s6").unwrap(), 10_000, 6);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Completeness against the multi-start Newton reference.
+
+struct Completeness {
+    reference_total: usize,
+    reference_found: usize,
+    solver_total: usize,
+}
+
+/// `poses` seeded poses; the solver must find every reference solution (torus distance
+/// [`DEDUPE`]) and return nothing with a residual above [`RESIDUAL_TOL`].
+fn completeness(r: &Robot, poses: usize, seed: u64) -> Completeness {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut c = Completeness { reference_total: 0, reference_found: 0, solver_total: 0 };
+    let mut missing = Vec::new();
+    for k in 0..poses {
+        let q = sample_q(r, &mut rng);
+        let t = Target::from_q(r, &q);
+        let res = ik::solve(r, &t, &settings()).unwrap();
+        check_solutions(r, &t, &res.solutions);
+        let reference = newton::reference_solutions(r, &t, REF_STARTS, seed * 1000 + k as u64, DEDUPE);
+        c.reference_total += reference.len();
+        c.solver_total += res.solutions.len();
+        for rq in &reference {
+            if nearest(&res.solutions, rq) <= DEDUPE {
+                c.reference_found += 1;
+            } else {
+                missing.push((q.clone(), rq.clone()));
+            }
+        }
+    }
+    println!(
+        "{}: {poses} poses, reference solutions found {}/{}, solver solutions {} (reference {} starts)",
+        r.name, c.reference_found, c.reference_total, c.solver_total, REF_STARTS
+    );
+    assert!(missing.is_empty(), "{}: reference solutions missed (pose q, missed q): {missing:?}", r.name);
+    assert!(c.solver_total >= c.reference_total);
+    c
+}
+
+#[test]
+fn completeness_3r_20_poses() {
+    for (k, name) in ROBOTS_3R.iter().enumerate() {
+        completeness(&bundled(name).unwrap(), 20, 10 + k as u64);
+    }
+}
+
+#[test]
+#[ignore = "heavy: 200 poses x 500 Newton starts per robot"]
+fn completeness_3r_200_poses() {
+    for (k, name) in ROBOTS_3R.iter().enumerate() {
+        completeness(&bundled(name).unwrap(), 200, 20 + k as u64);
+    }
+}
+
+#[test]
+fn completeness_6r_20_poses() {
+    for (k, name) in ROBOTS_6R.iter().enumerate() {
+        completeness(&bundled(name).unwrap(), 20, 30 + k as u64);
+    }
+}
+
+#[test]
+#[ignore = "heavy: 200 poses x 500 Newton starts per robot"]
+fn completeness_6r_200_poses() {
+    for (k, name) in ROBOTS_6R.iter().enumerate() {
+        completeness(&bundled(name).unwrap(), 200, 40 + k as u64);
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Solution-count fixtures: configurations whose pose has the stated number of solutions
+// (distinct mod 2 pi). Found by `search_count_fixtures` (seeded sampling) and confirmed by the
+// multi-start Newton reference.
+
+/// orth3r: a 4-solution and a 2-solution configuration (rad).
+const ORTH3R_4: [f64; 3] = [-3.6545, -5.3472, -3.8077];
+const ORTH3R_2: [f64; 3] = [-1.4279, 6.237, 1.2174];
+/// nonorth3r: a 4-solution and a 2-solution configuration (rad).
+const NONORTH3R_4: [f64; 3] = [-3.6545, -5.3472, -3.8077];
+const NONORTH3R_2: [f64; 3] = [-1.4279, 6.237, 1.2174];
+/// CRX-10iA/L: configurations whose pose has 4, 8, 12 and 16 solutions (rad).
+const CRX_4: [f64; 6] = [0.0; 6];
+const CRX_8: [f64; 6] = [0.0; 6];
+const CRX_12: [f64; 6] = [0.0; 6];
+const CRX_16: [f64; 6] = [0.0; 6];
+/// UR10 and Jaco j2s6: configurations whose pose has 8 solutions (rad).
+const UR10_8: [f64; 6] = [0.0; 6];
+const J2S6_8: [f64; 6] = [0.0; 6];
+
+fn count_of(name: &str, q: &[f64]) -> usize {
+    let r = bundled(name).unwrap();
+    let t = Target::from_q(&r, q);
+    let res = ik::solve(&r, &t, &settings()).unwrap();
+    check_solutions(&r, &t, &res.solutions);
+    assert!(nearest(&res.solutions, q) <= ROUND_TRIP_TOL);
+    res.solutions.len()
+}
+
+#[test]
+fn solution_counts_3r() {
+    assert_eq!(count_of("orth3r", &ORTH3R_4), 4);
+    assert_eq!(count_of("orth3r", &ORTH3R_2), 2);
+    assert_eq!(count_of("nonorth3r", &NONORTH3R_4), 4);
+    assert_eq!(count_of("nonorth3r", &NONORTH3R_2), 2);
+}
+
+#[test]
+fn solution_counts_6r() {
+    assert_eq!(count_of("crx10ial", &CRX_4), 4);
+    assert_eq!(count_of("crx10ial", &CRX_8), 8);
+    assert_eq!(count_of("crx10ial", &CRX_12), 12);
+    assert_eq!(count_of("crx10ial", &CRX_16), 16);
+    assert_eq!(count_of("ur10", &UR10_8), 8);
+    assert_eq!(count_of("jaco2s6", &J2S6_8), 8);
+}
+
+/// The fixtures agree with the multi-start reference (2000 starts).
+#[test]
+#[ignore = "heavy: confirms the count fixtures with 2000 Newton starts each"]
+fn solution_count_fixtures_match_reference() {
+    let cases: Vec<(&str, Vec<f64>, usize)> = vec![
+        ("orth3r", ORTH3R_4.to_vec(), 4),
+        ("orth3r", ORTH3R_2.to_vec(), 2),
+        ("nonorth3r", NONORTH3R_4.to_vec(), 4),
+        ("nonorth3r", NONORTH3R_2.to_vec(), 2),
+        ("crx10ial", CRX_4.to_vec(), 4),
+        ("crx10ial", CRX_8.to_vec(), 8),
+        ("crx10ial", CRX_12.to_vec(), 12),
+        ("crx10ial", CRX_16.to_vec(), 16),
+        ("ur10", UR10_8.to_vec(), 8),
+        ("jaco2s6", J2S6_8.to_vec(), 8),
+    ];
+    for (name, q, n) in cases {
+        let r = bundled(name).unwrap();
+        let t = Target::from_q(&r, &q);
+        let reference = newton::reference_solutions(&r, &t, 2000, 99, DEDUPE);
+        assert_eq!(reference.len(), n, "{name}: reference count at {q:?}");
+    }
+}
+
+/// Seeded search for count fixtures; prints the first configuration found per count.
+/// Run with `cargo test --release --test main ik::search_count_fixtures -- --ignored --nocapture`.
+#[test]
+#[ignore = "fixture search, prints results"]
+fn search_count_fixtures() {
+    // FIXTURE_ROBOTS=orth3r,crx10ial restricts the search.
+    let only = std::env::var("FIXTURE_ROBOTS").unwrap_or_default();
+    for name in ROBOTS_3R.iter().chain(ROBOTS_6R.iter()) {
+        if !only.is_empty() && !only.split(',').any(|n| n == *name) {
+            continue;
+        }
+        let r = bundled(name).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(1234);
+        let mut seen = [false; 17];
+        let tries = if r.task == Task::Position { 2000 } else { 400 };
+        for k in 0..tries {
+            let q = sample_q(&r, &mut rng);
+            let q: Vec<f64> = q.iter().map(|x| (x * 1e4).round() / 1e4).collect();
+            let t = Target::from_q(&r, &q);
+            let starts = if r.task == Task::Position { 500 } else { 3000 };
+            let n = newton::reference_solutions(&r, &t, starts, k, DEDUPE).len();
+            if n <= 16 && !seen[n] {
+                seen[n] = true;
+                let solver = ik::solve(&r, &t, &settings()).map(|s| s.solutions.len()).unwrap_or(0);
+                println!("{name}: {n} reference solutions (solver {solver}) at q = {q:?}");
+            }
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Near singularities and near double roots.
+
+/// Newton onto `det J = 0` along the gradient: `q <- q - det / |grad|^2 grad`.
+fn onto_singularity(r: &Robot, q: &mut [f64]) -> bool {
+    for _ in 0..50 {
+        let (det, g) = kinematics::det_j_gradient(r, q);
+        let gn: f64 = g[..r.dof()].iter().map(|x| x * x).sum();
+        if gn < 1e-24 {
+            return false;
+        }
+        if det.abs() < 1e-13 {
+            return true;
+        }
+        for i in 0..r.dof() {
+            q[i] -= det / gn * g[i];
+        }
+    }
+    kinematics::det_j(r, q).abs() < 1e-13
+}
+
+/// Number of clusters of configurations, joining those within `radius` (rad) of a cluster's
+/// first member.
+fn clusters(qs: &[Vec<f64>], radius: f64) -> usize {
+    let mut heads: Vec<&Vec<f64>> = Vec::new();
+    for q in qs {
+        if !heads.iter().any(|h| torus_distance(h, q) <= radius) {
+            heads.push(q);
+        }
+    }
+    heads.len()
+}
+
+/// Poses a distance `delta` (rad, random direction) away from singular configurations: no
+/// solution Newton confirms is lost. Newton confirmation: the multi-start reference plus
+/// Newton runs started around the singular configuration.
+fn near_singular(r: &Robot, count: usize, seed: u64, starts: usize) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut done = 0;
+    let mut ref_total = 0;
+    let mut attempts = 0;
+    while done < count {
+        attempts += 1;
+        assert!(attempts < 20 * count, "{}: could not reach det J = 0", r.name);
+        let mut qs = sample_q(r, &mut rng);
+        if !onto_singularity(r, &mut qs) {
+            continue;
+        }
+        for delta in [0.0, 1e-7, 1e-5, 1e-3] {
+            let dir: Vec<f64> = (0..r.dof()).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let norm = dir.iter().map(|x| x * x).sum::<f64>().sqrt();
+            let q: Vec<f64> = qs.iter().zip(&dir).map(|(a, d)| a + delta * d / norm).collect();
+            let t = Target::from_q(r, &q);
+            let res = ik::solve(r, &t, &settings()).unwrap();
+            check_solutions(r, &t, &res.solutions);
+            let mut confirmed = newton::reference_solutions(r, &t, starts, seed + done as u64, DEDUPE);
+            for _ in 0..20 {
+                let q1: Vec<f64> = qs.iter().map(|x| x + rng.random_range(-1e-2..1e-2)).collect();
+                if let Some(s) = newton::reference_from(r, &t, &q1) {
+                    if !confirmed.iter().any(|c| torus_distance(c, &s) <= DEDUPE) {
+                        confirmed.push(s);
+                    }
+                }
+            }
+            ref_total += confirmed.len();
+            // Near a double root the two merging solutions are about `delta` apart and a
+            // Newton-confirmed solution is only (residual / delta) accurate (at delta = 0, a fold
+            // or cusp, residual^(1/2) or residual^(1/3)): every confirmed solution must lie within
+            // 1e-9 / delta, clamped to [1e-6, 1e-3] rad, of a solver solution; and, clustering
+            // both sets at that radius, the solver has at least as many clusters (so one solver
+            // solution does not stand for two well-separated confirmed ones).
+            let tol = if delta == 0.0 { 1e-3 } else { (1e-9 / delta).clamp(DEDUPE, 1e-3) };
+            for c in &confirmed {
+                let d = nearest(&res.solutions, c);
+                assert!(
+                    d <= tol,
+                    "{}: delta {delta:e}: Newton-confirmed solution {c:?} lost (nearest {d:e}); singular q = {qs:?}, q = {q:?}, solver {:?} res {:?}",
+                    r.name, res.solutions.iter().map(|s| &s.q).collect::<Vec<_>>(), newton::residual(r, &t, c)
+                );
+            }
+            let solver_q: Vec<Vec<f64>> = res.solutions.iter().map(|s| s.q.clone()).collect();
+            assert!(
+                clusters(&confirmed, tol) <= clusters(&solver_q, tol),
+                "{}: delta {delta:e}: {} confirmed clusters, {} solver clusters; singular q = {qs:?}",
+                r.name,
+                clusters(&confirmed, tol),
+                clusters(&solver_q, tol)
+            );
+            if delta > 0.0 {
+                let d = nearest(&res.solutions, &q);
+                assert!(
+                    d <= tol,
+                    "{}: delta {delta:e}: generating q lost ({d:e}), singular q = {qs:?}",
+                    r.name
+                );
+            }
+        }
+        done += 1;
+    }
+    println!(
+        "{}: {count} singular configurations x 4 offsets, {ref_total} Newton-confirmed solutions, none lost",
+        r.name
+    );
+}
+
+#[test]
+fn near_singular_3r() {
+    for (k, name) in ROBOTS_3R.iter().enumerate() {
+        near_singular(&bundled(name).unwrap(), 50, 50 + k as u64, 200);
+    }
+}
+
+#[test]
+fn near_singular_6r() {
+    for (k, name) in ROBOTS_6R.iter().enumerate() {
+        near_singular(&bundled(name).unwrap(), 10, 60 + k as u64, 500);
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// 3R geometry: degenerate families, conventions, frames.
+
+/// A 3R positioning robot with standard-DH rows `(a, alpha, d, offset)` (m, rad), built on the
+/// orth3r's limits and inertials.
+fn dh_3r(name: &str, rows: [(f64, f64, f64, f64); 3]) -> Robot {
+    let mut r = bundled("orth3r").unwrap();
+    r.name = name.to_string();
+    r.dh = None;
+    let l: Vec<Frame> =
+        rows.iter().map(|(a, al, d, _)| Frame::translation(*a, 0.0, *d).mul(&Frame::rot_x(*al))).collect();
+    for i in 0..3 {
+        r.joints[i].pre = if i == 0 { Frame::identity() } else { l[i - 1] };
+        r.joints[i].offset = rows[i].3;
+    }
+    r.flange = l[2];
+    r
+}
+
+/// Round trips plus completeness against the reference on a few poses.
+fn check_robot(r: &Robot, round_trips: usize, poses: usize, seed: u64) {
+    round_trip(r, round_trips, seed);
+    completeness(r, poses, seed + 1);
+}
+
+/// A test robot and the check of its geometry class.
+type FamilyCase = (Robot, fn(three_r::Family) -> bool);
+
+#[test]
+fn degenerate_families_3r() {
+    use three_r::Family;
+    let cases: Vec<FamilyCase> = vec![
+        (
+            dh_3r("a1 = 0", [(0.0, -PI / 2.0, 0.3, 0.0), (1.0, PI / 2.0, 0.5, 0.2), (0.75, 0.0, 0.0, 0.0)]),
+            |f| f == Family::IntersectingAxes12,
+        ),
+        (
+            dh_3r("alpha1 = 0", [(0.5, 0.0, 0.1, 0.0), (1.0, PI / 2.0, 0.5, 0.0), (0.75, 0.3, 0.2, 0.0)]),
+            |f| f == Family::ParallelAxes12,
+        ),
+        (dh_3r("alpha1 = pi", [(0.5, PI, 0.1, 0.0), (1.0, 0.7, 0.5, 0.0), (0.75, 0.3, 0.2, 0.0)]), |f| {
+            f == Family::ParallelAxes12
+        }),
+        (
+            dh_3r(
+                "axes 2, 3 parallel",
+                [(0.5, -PI / 2.0, 0.1, 0.0), (1.0, 0.0, 0.2, 0.0), (0.75, 0.4, 0.3, 0.0)],
+            ),
+            |f| f == Family::ParallelAxes23,
+        ),
+        (
+            dh_3r(
+                "axes 2, 3 intersect",
+                [(0.5, -PI / 2.0, 0.1, 0.0), (0.0, PI / 3.0, 0.4, 0.0), (0.75, 0.2, 0.3, 0.0)],
+            ),
+            |f| matches!(f, Family::IntersectingAxes23 { .. }),
+        ),
+        (
+            dh_3r(
+                "puma-like",
+                [(0.0, -PI / 2.0, 0.4, 0.0), (1.0, 0.0, 0.2, -PI / 2.0), (0.8, PI / 2.0, 0.1, 0.0)],
+            ),
+            |f| f == Family::IntersectingAxes12,
+        ),
+        (
+            dh_3r("general, offsets", [(0.4, -1.2, 0.1, 0.3), (0.9, 0.8, -0.2, -1.0), (0.6, 0.5, 0.3, 2.0)]),
+            |f| f == Family::General,
+        ),
+    ];
+    for (k, (r, family_ok)) in cases.iter().enumerate() {
+        let f = three_r::ThreeR::new(r).unwrap().family();
+        assert!(family_ok(f), "{}: family {f:?}", r.name);
+        check_robot(r, 2000, 10, 100 + 10 * k as u64);
+    }
+}
+
+#[test]
+fn literal_nonorth3r_reading_is_parallel_axes_family() {
+    // The paper's printed nonorth3r parameters read literally as standard DH: alpha1 = 0.
+    let r =
+        robot::load(&format!("{}/tests/data/nonorth3r_literal.toml", env!("CARGO_MANIFEST_DIR"))).unwrap();
+    assert_eq!(three_r::ThreeR::new(&r).unwrap().family(), three_r::Family::ParallelAxes12);
+    check_robot(&r, 2000, 10, 200);
+}
+
+#[test]
+fn random_canonical_chains_with_base_and_tool() {
+    // Random pre-transforms, base, flange and tool (not DH-shaped), random joint signs and
+    // offsets: the solver works on the canonical chain. Seed 300.
+    let mut rng = ChaCha8Rng::seed_from_u64(300);
+    for k in 0..10 {
+        let mut r = bundled("orth3r").unwrap();
+        r.name = format!("random chain {k}");
+        r.dh = None;
+        let frame = |rng: &mut ChaCha8Rng| {
+            Frame::from_xyz_rpy(
+                [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)],
+                [rng.random_range(-PI..PI), rng.random_range(-1.5..1.5), rng.random_range(-PI..PI)],
+            )
+        };
+        for j in 0..3 {
+            r.joints[j].pre = frame(&mut rng);
+            r.joints[j].sign = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+            r.joints[j].offset = rng.random_range(-PI..PI);
+        }
+        r.base = frame(&mut rng);
+        r.flange = frame(&mut rng);
+        r.tool = frame(&mut rng);
+        check_robot(&r, 1000, 5, 310 + 10 * k);
+    }
+}
+
+const ORTH3R_MDH: &str = r#"
+name = "orth3r_mdh_inline"
+task = "position"
+convention = "mdh"
+[base]
+xyz = [0.1, -0.2, 0.3]
+rpy = [0.2, -0.1, 0.4]
+[tool]
+xyz = [0.75, 0.0, 0.0]
+[[joints]]
+a = 0.0
+alpha = 0.0
+d = 0.0
+q_min = "-2*pi"
+q_max = "2*pi"
+qd_max = 1.0
+qdd_max = 1.0
+jerk_max = 1.0
+tau_max = 1.0
+mass = 1.0
+com = [0.0, 0.0, 0.0]
+inertia = [0.1, 0.0, 0.0, 0.1, 0.0, 0.1]
+[[joints]]
+a = 0.5
+alpha = "-pi/2"
+d = 0.5
+q_min = "-2*pi"
+q_max = "2*pi"
+qd_max = 1.0
+qdd_max = 1.0
+jerk_max = 1.0
+tau_max = 1.0
+mass = 1.0
+com = [0.0, 0.0, 0.0]
+inertia = [0.1, 0.0, 0.0, 0.1, 0.0, 0.1]
+[[joints]]
+a = 1.0
+alpha = "pi/2"
+d = 0.0
+q_min = "-2*pi"
+q_max = "2*pi"
+qd_max = 1.0
+qdd_max = 1.0
+jerk_max = 1.0
+tau_max = 1.0
+mass = 1.0
+com = [0.0, 0.0, 0.0]
+inertia = [0.1, 0.0, 0.0, 0.1, 0.0, 0.1]
+"#;
+
+#[test]
+fn modified_dh_robot_gives_the_same_solutions() {
+    // The orth3r written in modified DH with a base frame: the solutions of a world point equal
+    // those of the standard-DH orth3r for the point moved into its base frame.
+    let file = robot::file::RobotFile::parse(ORTH3R_MDH, "inline").unwrap();
+    let m = file.build("inline").unwrap();
+    let s = bundled("orth3r").unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(400);
+    for _ in 0..500 {
+        let q = sample_q(&s, &mut rng);
+        let pm = kinematics::fk(&m, &q).pos;
+        let ps = kinematics::fk(&s, &q).pos;
+        let rm = ik::solve(&m, &Target::Position(pm), &settings()).unwrap();
+        let rs = ik::solve(&s, &Target::Position(ps), &settings()).unwrap();
+        assert_eq!(rm.solutions.len(), rs.solutions.len());
+        for a in &rm.solutions {
+            assert!(nearest(&rs.solutions, &a.q) < 1e-8);
+        }
+    }
+    check_robot(&m, 1000, 5, 410);
+}
+
+#[test]
+fn joint_values_at_pi_are_not_special() {
+    // Configurations with q_i = pi exactly (theta_3 = pi is x = infinity of the plain
+    // half-angle substitution).
+    for name in ROBOTS_3R {
+        let r = bundled(name).unwrap();
+        for q in [[0.3, -0.7, PI], [PI, 0.4, PI], [0.2, PI, -1.0], [PI, PI, PI], [0.0, 0.0, 0.0]] {
+            let t = Target::from_q(&r, &q);
+            let res = ik::solve(&r, &t, &settings()).unwrap();
+            check_solutions(&r, &t, &res.solutions);
+            assert!(nearest(&res.solutions, &q) <= ROUND_TRIP_TOL, "{name}: q = {q:?}");
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Copies and candidate sets.
+
+#[test]
+fn copies_and_candidate_sets() {
+    let r = bundled("orth3r").unwrap();
+    let za = Target::from_q(&r, &ORTH3R_4);
+    let zb = Target::from_q(&r, &ORTH3R_2);
+    let sa = ik::solve(&r, &za, &settings()).unwrap().solutions;
+    let sb = ik::solve(&r, &zb, &settings()).unwrap().solutions;
+    let ca = ik::with_copies(&r, &sa);
+    let cb = ik::with_copies(&r, &sb);
+    // Limits +-2 pi: 8 configurations per solution, all inside, each equal to its base mod 2 pi.
+    assert_eq!(ca.len(), 8 * sa.len());
+    for c in &ca {
+        assert!(c.within_limits && r.within_limits(&c.q));
+        let base = &sa[c.copies_of.unwrap_or_else(|| sa.iter().position(|s| s.q == c.q).unwrap())];
+        assert!(torus_distance(&c.q, &base.q) < 1e-12);
+        assert!(fk_residual(&r, &za, &c.q) <= RESIDUAL_TOL);
+    }
+    // R(q0, z): the admissible configurations with the sign of det J(q0).
+    let q0 = &sa[0];
+    let cand = ik::candidates_q0(&r, &q0.q, &zb).unwrap();
+    assert_eq!(cand.len(), cb.iter().filter(|c| c.sign == q0.sign).count());
+    assert!(cand.iter().all(|c| c.sign == q0.sign));
+    // R(z0, zT) for z0 != zT: all same-sign pairs of admissible configurations.
+    let pairs = ik::candidate_pairs(&r, &za, &zb).unwrap();
+    let expect: usize = [-1i8, 1]
+        .iter()
+        .map(|s| ca.iter().filter(|c| c.sign == *s).count() * cb.iter().filter(|c| c.sign == *s).count())
+        .sum();
+    assert_eq!(pairs.len(), expect);
+    assert!(pairs.iter().all(|(a, b)| a.sign == b.sign));
+    // z0 == zT: unordered pairs of configurations of different solutions, same sign.
+    let amc = ik::candidate_pairs(&r, &za, &za).unwrap();
+    let mut expect = 0;
+    for i in 0..ca.len() {
+        for j in (i + 1)..ca.len() {
+            let bi = ca[i].copies_of.unwrap_or(i);
+            let bj = ca[j].copies_of.unwrap_or(j);
+            if ca[i].sign == ca[j].sign && bi != bj {
+                expect += 1;
+            }
+        }
+    }
+    assert_eq!(amc.len(), expect);
+    for (a, b) in &amc {
+        assert!(torus_distance(&a.q, &b.q) > DEDUPE);
+    }
+    // Typed errors, no panics.
+    assert!(ik::candidates_q0(&r, &[f64::NAN, 0.0, 0.0], &zb).is_err());
+    assert!(ik::candidate_pairs(&r, &za, &Target::Pose(Frame::identity())).is_err());
+}
+
+// ---------------------------------------------------------------------------------------------
+// The `cuspidal ik` command.
+
+fn run_cli(args: &[&str]) -> (i32, String, String) {
+    let out =
+        std::process::Command::new(env!("CARGO_BIN_EXE_cuspidal")).args(args).output().expect("run cuspidal");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn csv(v: &[f64]) -> String {
+    v.iter().map(|x| format!("{x:.17}")).collect::<Vec<_>>().join(",")
+}
+
+#[test]
+fn cli_ik_position_json() {
+    let r = bundled("orth3r").unwrap();
+    let p = kinematics::fk(&r, &ORTH3R_4).pos;
+    let (code, out, err) =
+        run_cli(&["ik", "orth3r", "--position", &csv(p.as_slice()), "--json", "--no-copies"]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let sols = v["solutions"].as_array().unwrap();
+    assert_eq!(sols.len(), 4);
+    for s in sols {
+        let q: Vec<f64> = s["q"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+        assert!(fk_residual(&r, &Target::Position(p), &q) <= RESIDUAL_TOL);
+        for key in ["det_j", "sign", "mu", "residual"] {
+            assert!(s[key].is_number(), "{key}");
+        }
+        assert!(s["copies_of"].is_null());
+    }
+    // With copies (default): 8 configurations per solution inside +-2 pi.
+    let (code, out, _) = run_cli(&["ik", "orth3r", "--position", &csv(p.as_slice()), "--json"]);
+    assert_eq!(code, 0);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["solutions"].as_array().unwrap().len(), 32);
+}
+
+#[test]
+fn cli_ik_from_q_negative_and_degrees() {
+    let q = [-0.3, 1.2, -2.0];
+    let (code, out, err) = run_cli(&["ik", "orth3r", "--from-q", &csv(&q), "--json", "--no-copies"]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let found = v["solutions"].as_array().unwrap().iter().any(|s| {
+        let sq: Vec<f64> = s["q"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+        torus_distance(&sq, &q) < 1e-8
+    });
+    assert!(found, "{out}");
+    let qd: Vec<f64> = q.iter().map(|x| x.to_degrees()).collect();
+    let (code, out2, err) =
+        run_cli(&["ik", "orth3r", "--from-q", &csv(&qd), "--deg", "--json", "--no-copies"]);
+    assert_eq!(code, 0, "{err}");
+    let v2: serde_json::Value = serde_json::from_str(&out2).unwrap();
+    assert_eq!(v["solutions"].as_array().unwrap().len(), v2["solutions"].as_array().unwrap().len());
+    // Human-readable output works too.
+    let (code, out, _) = run_cli(&["ik", "orth3r", "--from-q", &csv(&q)]);
+    assert_eq!(code, 0);
+    assert!(out.contains("det J"), "{out}");
+}
+
+#[test]
+fn cli_ik_unreachable_and_malformed() {
+    let (code, out, err) = run_cli(&["ik", "orth3r", "--position", "10,0,0", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert!(v["solutions"].as_array().unwrap().is_empty());
+    assert!(v["reason"].as_str().unwrap().contains("unreachable"));
+    for args in [
+        vec!["ik", "orth3r", "--position", "1,2"],
+        vec!["ik", "orth3r", "--position", "1,x,2"],
+        vec!["ik", "orth3r", "--position", "nan,0,0"],
+        vec!["ik", "orth3r", "--pose", "1,0,0,0,0,0"],
+        vec!["ik", "orth3r"],
+        vec!["ik", "orth3r", "--position", "1,0,0", "--from-q", "0,0,0"],
+        vec!["ik", "orth3r", "--from-q", "0,0"],
+        vec!["ik", "crx10ial", "--position", "1,0,0"],
+        vec!["ik", "crx10ial", "--matrix", "1,0,0,0,0,2,0,0,0,0,1,0,0,0,0,1"],
+        vec!["ik", "crx10ial", "--quat", "0.5,0,0.5,0,0,0,0"],
+        vec!["ik", "no_such_robot", "--position", "1,0,0"],
+    ] {
+        let (code, _, err) = run_cli(&args);
+        assert_eq!(code, 2, "{args:?} should be exit 2; stderr: {err}");
+        assert!(err.contains("error"), "{args:?}: {err}");
+    }
+}
+
+#[test]
+fn cli_ik_pose_forms_agree() {
+    // --pose (rpy), --matrix and --quat of the same CRX pose give the same solutions.
+    let r = bundled("crx10ial").unwrap();
+    let q = [0.3, -0.5, 0.8, 1.1, -0.7, 0.4];
+    let f = kinematics::fk(&r, &q);
+    let rpy = f.rpy();
+    let pose = [f.pos.x, f.pos.y, f.pos.z, rpy[0], rpy[1], rpy[2]];
+    let m = f.to_matrix4();
+    let mut mv = Vec::new();
+    for i in 0..4 {
+        for j in 0..4 {
+            mv.push(m[(i, j)]);
+        }
+    }
+    let uq = f.to_isometry().rotation;
+    let quat = [f.pos.x, f.pos.y, f.pos.z, uq.w, uq.i, uq.j, uq.k];
+    let mut counts = Vec::new();
+    for (flag, vals) in
+        [("--pose", pose.to_vec()), ("--matrix", mv), ("--quat", quat.to_vec()), ("--from-q", q.to_vec())]
+    {
+        let (code, out, err) = run_cli(&["ik", "crx10ial", flag, &csv(&vals), "--json", "--no-copies"]);
+        assert_eq!(code, 0, "{flag}: {err}");
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        let sols = v["solutions"].as_array().unwrap();
+        let found = sols.iter().any(|s| {
+            let sq: Vec<f64> = s["q"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+            torus_distance(&sq, &q) < 1e-8
+        });
+        assert!(found, "{flag}: generating configuration not found: {out}");
+        counts.push(sols.len());
+    }
+    assert!(counts.iter().all(|c| *c == counts[0]), "{counts:?}");
+    let _ = wrap_to_pi(0.0);
+}

@@ -1,0 +1,255 @@
+//! The time-optimal OCP: transcription derivatives, solves on the 3R robots, the lower bound
+//! from the jerk-limited 1-DOF profile, tunnelling, infeasibility.
+
+use cuspidal::ocp::{self, Connection, Family, OcpSettings, OcpStatus};
+use cuspidal::robot;
+use rand::{Rng, SeedableRng};
+
+/// Central finite differences of every constraint row and of the objective gradient against the
+/// analytic Jacobian (every block: dynamics, torque, singularity at nodes and interior points),
+/// at a random perturbation of the initial guess. Tolerance: `1e-5 * max(1, |J|)` with step
+/// `1e-6` (scaled by the variable scale), seed 7.
+fn check_jacobian(name: &str, q0: &[f64], qt: &[f64], m_int: usize) {
+    let r = robot::load(name).unwrap();
+    let s = OcpSettings { nodes: 6, interior_points: m_int, ..OcpSettings::default() };
+    let (p, mut z) = ocp::build(&r, q0, qt, None, &s);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let scale = p.var_scale();
+    for (i, zi) in z.iter_mut().enumerate() {
+        *zi += 0.05 * scale[i] * rng.random_range(-1.0..1.0);
+    }
+    let e = p.eval(&z);
+    let pat = p.jac_pattern(&z);
+    let nv = p.nv();
+    let m = p.m_nl();
+    let mut dense = vec![0.0; m * nv];
+    for (t, &(row, col)) in pat.iter().enumerate() {
+        dense[row * nv + col] += e.jac[t];
+    }
+    let mut worst = [0.0f64; 3];
+    for col in 0..nv {
+        let d = 1e-6 * scale[col];
+        let mut zp = z.clone();
+        zp[col] += d;
+        let (fp, cp) = p.constraints(&zp);
+        zp[col] -= 2.0 * d;
+        let (fm, cm) = p.constraints(&zp);
+        let g = (fp - fm) / (2.0 * d);
+        assert!(
+            (g - e.grad[col]).abs() <= 1e-6 * g.abs().max(1.0),
+            "{name}: grad[{col}] fd {g} vs {}",
+            e.grad[col]
+        );
+        for row in 0..m {
+            let fd = (cp[row] - cm[row]) / (2.0 * d);
+            let an = dense[row * nv + col];
+            let err = (fd - an).abs() / an.abs().max(1.0);
+            let fam = p.row_family(row) as usize;
+            worst[fam] = worst[fam].max(err);
+            assert!(err <= 1e-5, "{name}: row {row} ({:?}) col {col}: fd {fd} vs {an}", p.row_location(row));
+        }
+    }
+    // every family was exercised
+    assert!(p.m_dyn() > 0 && p.m_tau() > 0 && p.m_sing() > (p.nint - 1) * usize::from(m_int > 0));
+    eprintln!("{name}: worst relative Jacobian error per family (dyn, tau, sing) = {worst:?}");
+}
+
+#[test]
+fn jacobians_match_finite_differences() {
+    check_jacobian("orth3r", &[0.0, -1.0, 1.0], &[0.5, -0.8, 1.3], 3);
+    check_jacobian("nonorth3r", &[0.0, -1.0, 1.0], &[0.5, -0.8, 1.3], 2);
+    check_jacobian("crx10ial", &[0.1, 0.2, -0.3, 0.4, 0.5, 0.6], &[0.3, 0.0, -0.5, 0.6, 0.8, 0.2], 1);
+}
+
+/// Independent closed form of the time-optimal rest-to-rest duration of one joint moving `d`
+/// (rad) under velocity, acceleration and jerk limits (the 7-phase jerk-limited profile).
+fn rest_to_rest_time(d: f64, v: f64, a: f64, j: f64) -> f64 {
+    let d = d.abs();
+    if d == 0.0 {
+        return 0.0;
+    }
+    let pure_jerk = 4.0 * (d / (2.0 * j)).cbrt();
+    if v * j >= a * a {
+        let d_full = v * (v / a + a / j);
+        if d >= d_full {
+            return d / v + v / a + a / j;
+        }
+        if d >= 2.0 * a * a * a / (j * j) {
+            let vp = 0.5 * a * (-a / j + (a * a / (j * j) + 4.0 * d / a).sqrt());
+            return 2.0 * (vp / a + a / j);
+        }
+        pure_jerk
+    } else {
+        let d_full = 2.0 * v * (v / j).sqrt();
+        if d >= d_full {
+            return d / v + 2.0 * (v / j).sqrt();
+        }
+        pure_jerk
+    }
+}
+
+/// The lower bound `max_i T_i(|qT_i - q0_i|)` of the joints' own time-optimal motions.
+fn lower_bound(r: &robot::Robot, q0: &[f64], qt: &[f64]) -> f64 {
+    r.joints
+        .iter()
+        .enumerate()
+        .map(|(i, jt)| {
+            let l = &jt.limits;
+            rest_to_rest_time(qt[i] - q0[i], l.qd_max, l.qdd_max, l.jerk_max)
+        })
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn closed_form_rest_to_rest_agrees_with_the_guess_profile() {
+    // the guess module's bisection profile against the closed form above (three regimes)
+    for &(d, v, a, j) in
+        &[(3.0, 2.0, 10.0, 100.0), (0.3, 2.0, 10.0, 100.0), (0.01, 2.0, 10.0, 100.0), (1.0, 0.5, 10.0, 30.0)]
+    {
+        let t = ocp::guess::rest_to_rest(d, v, a, j).duration();
+        assert!((t - rest_to_rest_time(d, v, a, j)).abs() < 1e-9, "{d} {v} {a} {j}: {t}");
+    }
+}
+
+/// A pair inside one aspect solves `optimal`, passes the dense verification, and its `T`
+/// respects the per-joint lower bound (minus 0.5 %: the velocity bound is imposed at the nodes
+/// only and the cubic may exceed it between nodes by about `jerk_max h^2 / 8`, which can make
+/// the discrete optimum marginally faster than the continuous bound).
+fn solves_within_aspect(name: &str, q0: &[f64], qt: &[f64]) -> f64 {
+    let r = robot::load(name).unwrap();
+    let s = OcpSettings::default();
+    let res = ocp::solve_pair(&r, q0, qt, Connection::Straight, &s).unwrap();
+    let ver = res.verification.clone().unwrap();
+    assert_eq!(res.status, OcpStatus::Optimal, "{name}: {res:#?}");
+    assert!(ver.passed && ver.sign_kept && ver.min_mu >= 0.9 * s.eps, "{ver:?}");
+    assert!(ver.terminal < 1e-6, "{ver:?}");
+    let t = res.t.unwrap();
+    let lb = lower_bound(&r, q0, qt);
+    assert!(t >= lb * (1.0 - 0.005), "{name}: T = {t} below the lower bound {lb}");
+    assert!(t <= res.t_guess.unwrap() + 1e-9, "{name}: T = {t} worse than the guess");
+    eprintln!("{name}: T = {t:.6} s, bound {lb:.6} s, {} QPs, {:.0} ms", res.iterations, res.solve_ms);
+    t
+}
+
+#[test]
+fn orth3r_pair_in_one_aspect_is_optimal_and_verified() {
+    solves_within_aspect("orth3r", &[0.0, -1.0, 1.0], &[0.5, -0.8, 1.3]);
+}
+
+#[test]
+fn nonorth3r_pair_in_one_aspect_is_optimal_and_verified() {
+    solves_within_aspect("nonorth3r", &[0.0, -1.0, 1.0], &[0.5, -0.8, 1.3]);
+}
+
+#[test]
+fn the_aspect_path_seed_is_accepted() {
+    // a polyline seed through a detour point: still optimal and verified
+    let r = robot::load("orth3r").unwrap();
+    let (q0, qt) = ([0.0, -1.0, 1.0], [0.5, -0.8, 1.3]);
+    let path = vec![q0.to_vec(), vec![0.3, -1.0, 1.2], qt.to_vec()];
+    let res = ocp::solve_pair(&r, &q0, &qt, Connection::Path(&path), &OcpSettings::default()).unwrap();
+    assert_eq!(res.status, OcpStatus::Optimal, "{res:#?}");
+    let nc = ocp::solve_pair(&r, &q0, &qt, Connection::NotConnected, &OcpSettings::default()).unwrap();
+    assert_eq!(nc.status, OcpStatus::NotConnected);
+    assert_eq!(nc.iterations, 0);
+}
+
+/// Tunnelling between nodes on the non-orthogonal 3R at N = 50 from a straight-line start:
+/// with node-only singularity constraints (0 interior points, the paper's transcription) the
+/// SQP converges, but between nodes `mu` falls below `eps` (to about 6.6e-4 for eps = 1e-3):
+/// the verification catches it and the status is `verification_failed`. With 3 interior points
+/// the same pair is `optimal` and verified. (This pair dips below `eps` between nodes without
+/// changing sign; the verification treats a sign change the same way.)
+#[test]
+fn node_only_constraints_tunnel_and_verification_catches_it() {
+    let r = robot::load("nonorth3r").unwrap();
+    let q0 = [-1.6481516167031254, -0.5827533630252137, 2.936185875684651];
+    let qt = [-0.8898017823062614, -1.1202950045530264, 2.072198176262118];
+    let node_only = OcpSettings { interior_points: 0, ..OcpSettings::default() };
+    let a = ocp::solve_pair(&r, &q0, &qt, Connection::Straight, &node_only).unwrap();
+    let va = a.verification.clone().unwrap();
+    assert_eq!(a.status, OcpStatus::VerificationFailed, "{a:#?}");
+    assert!(va.failed.contains(&"singularity".to_string()) && va.min_mu < 0.9 * node_only.eps, "{va:?}");
+    // the node values themselves satisfy the constraint: it is the interval that fails
+    assert!(a.max_violation.unwrap() <= node_only.tol_feas);
+    let b = ocp::solve_pair(&r, &q0, &qt, Connection::Straight, &OcpSettings::default()).unwrap();
+    let vb = b.verification.clone().unwrap();
+    assert_eq!(b.status, OcpStatus::Optimal, "{b:#?}");
+    assert!(vb.passed && vb.sign_kept && vb.min_mu >= 0.9 * 1e-3, "{vb:?}");
+    eprintln!("tunnelling: node-only min mu {:.3e}, with interior points {:.3e}", va.min_mu, vb.min_mu);
+}
+
+#[test]
+fn eps_above_the_boundary_manipulability_is_infeasible_without_solving() {
+    let r = robot::load("orth3r").unwrap();
+    let s = OcpSettings { eps: 5.0, ..OcpSettings::default() };
+    let res = ocp::solve_pair(&r, &[0.0, -1.0, 1.0], &[0.5, -0.8, 1.3], Connection::Straight, &s).unwrap();
+    assert_eq!(res.status, OcpStatus::Infeasible);
+    assert_eq!(res.iterations, 0);
+    assert!(res.boundary.iter().any(|b| b.family == Family::Singularity && b.node == 0));
+    // a goal with the other sign of det J cannot be reached singularity-free either
+    let other = ocp::solve_pair(
+        &r,
+        &[0.0, -1.0, 1.0],
+        &[0.0, 1.0, 1.0],
+        Connection::Straight,
+        &OcpSettings::default(),
+    )
+    .unwrap();
+    if cuspidal::kinematics::scaled_det(&r, &[0.0, 1.0, 1.0]) < 0.0 {
+        assert_eq!(other.status, OcpStatus::Infeasible);
+        assert!(other.boundary.iter().any(|b| b.family == Family::Singularity && b.node == 50));
+    }
+}
+
+#[test]
+fn time_limit_below_the_bound_is_infeasible_naming_the_dynamics() {
+    // h_max = 8 ms gives T <= 0.4 s, below the jerk-limited bound of this displacement
+    let r = robot::load("orth3r").unwrap();
+    let (q0, qt) = ([0.0, -1.0, 1.0], [0.5, -0.8, 1.3]);
+    assert!(lower_bound(&r, &q0, &qt) > 0.4);
+    let s = OcpSettings { h_max: 0.008, ..OcpSettings::default() };
+    let res = ocp::solve_pair(&r, &q0, &qt, Connection::Straight, &s).unwrap();
+    assert_eq!(res.status, OcpStatus::Infeasible, "{res:#?}");
+    assert!(
+        res.violated.iter().any(|v| v.family == Family::Dynamics && !v.nodes.is_empty()),
+        "{:?}",
+        res.violated
+    );
+}
+
+#[test]
+fn bad_input_is_an_error_not_a_panic() {
+    let r = robot::load("orth3r").unwrap();
+    let s = OcpSettings::default();
+    assert!(ocp::solve_pair(&r, &[0.0, 1.0], &[0.0, 1.0, 1.0], Connection::Straight, &s).is_err());
+    assert!(ocp::solve_pair(&r, &[0.0, f64::NAN, 1.0], &[0.0, 1.0, 1.0], Connection::Straight, &s).is_err());
+    assert!(ocp::solve_pair(&r, &[0.0, 7.0, 1.0], &[0.0, 1.0, 1.0], Connection::Straight, &s).is_err());
+    let bad = OcpSettings { verify_substeps: 3, ..OcpSettings::default() };
+    assert!(ocp::solve_pair(&r, &[0.0, -1.0, 1.0], &[0.5, -0.8, 1.3], Connection::Straight, &bad).is_err());
+}
+
+#[test]
+fn hessian_is_positive_semidefinite() {
+    // with random multipliers (seed 11) the assembled QP Hessian has no eigenvalue below
+    // -1e-9 * its largest
+    let r = robot::load("nonorth3r").unwrap();
+    let s = OcpSettings { nodes: 5, ..OcpSettings::default() };
+    let (p, z) = ocp::build(&r, &[0.0, -1.0, 1.0], &[0.5, -0.8, 1.3], None, &s);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let y: Vec<f64> = (0..p.m_nl()).map(|_| rng.random_range(-5.0..5.0)).collect();
+    let scale = p.var_scale();
+    let vals = p.hessian_values(&z, &y, 0.0, true, &scale);
+    let nv = p.nv();
+    let mut h = nalgebra::DMatrix::<f64>::zeros(nv, nv);
+    for (&(a, b), v) in p.hess_pattern().iter().zip(&vals) {
+        h[(a, b)] += v;
+        if a != b {
+            h[(b, a)] += v;
+        }
+    }
+    let eig = nalgebra::SymmetricEigen::new(h).eigenvalues;
+    let top = eig.iter().copied().fold(0.0, f64::max);
+    let low = eig.iter().copied().fold(f64::INFINITY, f64::min);
+    assert!(low >= -1e-9 * top.max(1.0), "min eigenvalue {low}, max {top}");
+}
