@@ -253,3 +253,43 @@ fn hessian_is_positive_semidefinite() {
     let low = eig.iter().copied().fold(f64::INFINITY, f64::min);
     assert!(low >= -1e-9 * top.max(1.0), "min eigenvalue {low}, max {top}");
 }
+
+#[test]
+fn plan_pairs_picks_the_fastest_optimal_pair() {
+    // two pairs without a map: one solvable, one whose goal has the other sign of det J
+    // (infeasible at the boundary, never solved); the winner is the optimal one
+    let r = robot::load("orth3r").unwrap();
+    let bad_goal = [0.0, 1.0, 1.0];
+    assert!(cuspidal::kinematics::scaled_det(&r, &bad_goal) < 0.0);
+    let pairs = vec![(vec![0.0, -1.0, 1.0], bad_goal.to_vec()), (vec![0.0, -1.0, 1.0], vec![0.5, -0.8, 1.3])];
+    let rep =
+        cuspidal::plan::plan_pairs(&r, &pairs, None, &Default::default(), &OcpSettings::default()).unwrap();
+    assert_eq!(rep.pairs[0].result.status, OcpStatus::Infeasible);
+    assert_eq!(rep.pairs[1].result.status, OcpStatus::Optimal);
+    assert_eq!(rep.best, Some(1));
+}
+
+/// Problem 2 on the non-orthogonal 3R with the aspect map (grid 256): pairs in other components
+/// are `not_connected`, at least one assembly-mode change is optimal and verified. Slow in
+/// debug builds (several OCPs): `cargo test --release -- --ignored amc`.
+#[test]
+#[ignore]
+fn amc_on_nonorth3r_with_the_aspect_map() {
+    let r = robot::load("nonorth3r").unwrap();
+    let map = cuspidal::aspects::build(
+        &r,
+        &cuspidal::aspects::AspectSettings { resolution: vec![256], ..Default::default() },
+    )
+    .unwrap();
+    let rep = cuspidal::plan::amc(
+        &r,
+        &[0.0, 0.5, 2.0],
+        Some(map.as_map()),
+        &Default::default(),
+        &OcpSettings::default(),
+    )
+    .unwrap();
+    assert!(rep.pairs.iter().any(|p| p.result.status == OcpStatus::NotConnected));
+    let b = rep.best.expect("an assembly-mode change");
+    assert!(rep.pairs[b].result.verification.as_ref().unwrap().passed);
+}

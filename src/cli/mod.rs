@@ -6,6 +6,7 @@ mod common;
 mod ikcmd;
 mod plancmd;
 mod robotcmd;
+mod runcmd;
 mod scancmd;
 
 use anyhow::Result;
@@ -48,6 +49,8 @@ enum Command {
     Sweep(scancmd::SweepArgs),
     /// Merge sweep shard CSVs, checking completeness and duplicates.
     Merge(scancmd::MergeArgs),
+    /// Run an experiment file: every job, results under results/<name>/ (exit 1 if any failed).
+    Run(runcmd::RunArgs),
 }
 
 /// Parse the command line and run the command.
@@ -64,5 +67,6 @@ pub fn run() -> Result<ExitCode> {
         Command::Scan(a) => scancmd::scan(a),
         Command::Sweep(a) => scancmd::sweep_cmd(a),
         Command::Merge(a) => scancmd::merge_cmd(a),
+        Command::Run(a) => runcmd::run(a),
     }
 }

@@ -3,9 +3,13 @@
 use super::common::*;
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
+use cuspidal::aspects;
+use cuspidal::ik::Target;
+use cuspidal::math::Frame;
 use cuspidal::ocp::{self, Connection, OcpResult, OcpSettings, OcpStatus};
+use cuspidal::plan;
 use cuspidal::plot::trajectory::{jerk_torque, JerkTorqueFigure};
-use cuspidal::robot::Robot;
+use cuspidal::robot::{Robot, Task};
 use serde_json::json;
 use std::path::Path;
 use std::process::ExitCode;
@@ -14,6 +18,65 @@ use std::process::ExitCode;
 pub enum PlanCmd {
     /// One OCP between two configurations (rest to rest), verified by dense re-integration.
     Pair(PairArgs),
+    /// Algorithm 1: the fastest singularity-free motion between two poses over every
+    /// candidate pair of IK solutions (2 pi copies inside the limits included).
+    Ptp(PtpArgs),
+    /// Problem 2: the fastest assembly-mode change from q0 at its own pose.
+    Amc(AmcArgs),
+}
+
+/// Aspect-map options of `ptp` / `amc`.
+#[derive(Args, Debug, Clone)]
+pub struct MapOpts {
+    /// Build an aspect map (grid over the joint limits, eps of the OCP) to skip pairs in
+    /// different components and seed the OCPs with its paths: `auto` (for 3R position robots
+    /// only), `on`, `off`.
+    #[arg(long, default_value = "auto")]
+    pub map: String,
+    /// Grid resolution per relevant joint of the aspect map.
+    #[arg(long, default_value_t = 256)]
+    pub map_resolution: usize,
+}
+
+#[derive(Args, Debug)]
+pub struct PtpArgs {
+    /// Robot file (.toml or .urdf) or bundled name.
+    pub robot: String,
+    /// Start pose: x,y,z (m) for position robots, x,y,z,roll,pitch,yaw for pose robots.
+    #[arg(long, allow_hyphen_values = true)]
+    pub from: Option<String>,
+    /// Goal pose (same format as --from).
+    #[arg(long, allow_hyphen_values = true)]
+    pub to: Option<String>,
+    /// Start pose given as the FK of this configuration instead of --from.
+    #[arg(long, allow_hyphen_values = true)]
+    pub from_q: Option<String>,
+    /// Goal pose given as the FK of this configuration instead of --to.
+    #[arg(long, allow_hyphen_values = true)]
+    pub to_q: Option<String>,
+    /// Angles (rpy and configurations) in degrees.
+    #[arg(long)]
+    pub deg: bool,
+    #[command(flatten)]
+    pub map: MapOpts,
+    #[command(flatten)]
+    pub opts: OcpOpts,
+}
+
+#[derive(Args, Debug)]
+pub struct AmcArgs {
+    /// Robot file (.toml or .urdf) or bundled name.
+    pub robot: String,
+    /// The fixed start configuration (rad unless --deg).
+    #[arg(long, allow_hyphen_values = true)]
+    pub q0: String,
+    /// Angles in degrees.
+    #[arg(long)]
+    pub deg: bool,
+    #[command(flatten)]
+    pub map: MapOpts,
+    #[command(flatten)]
+    pub opts: OcpOpts,
 }
 
 /// Options shared by the planning commands.
@@ -62,6 +125,8 @@ pub struct PairArgs {
 pub fn plan(cmd: PlanCmd) -> Result<ExitCode> {
     match cmd {
         PlanCmd::Pair(a) => pair(a),
+        PlanCmd::Ptp(a) => ptp_cmd(a),
+        PlanCmd::Amc(a) => amc_cmd(a),
     }
 }
 
@@ -242,4 +307,138 @@ pub fn trajectory_csv(robot: &Robot, samples: &[ocp::Sample]) -> String {
         out.push_str(&format!(",{:.9e}\n", sm.det));
     }
     out
+}
+
+fn parse_pose(
+    robot: &Robot,
+    pose: Option<&String>,
+    q: Option<&String>,
+    what: &str,
+    deg: bool,
+) -> Result<Target> {
+    if let Some(qs) = q {
+        let q = parse_cfg(robot, qs, what, deg)?;
+        return Ok(Target::from_q(robot, &q));
+    }
+    let Some(p) = pose else { bail!("{what}: give a pose or a configuration (--{what}-q)") };
+    let v = parse_list(p, what, false)?;
+    match (robot.task, v.len()) {
+        (Task::Position, 3) => Ok(Target::Position(nalgebra::Vector3::new(v[0], v[1], v[2]))),
+        (Task::Pose, 6) => {
+            let a = |x: f64| if deg { x.to_radians() } else { x };
+            Ok(Target::Pose(Frame::from_xyz_rpy([v[0], v[1], v[2]], [a(v[3]), a(v[4]), a(v[5])])))
+        }
+        (Task::Position, n) => bail!("--{what}: a position robot needs x,y,z (3 values), got {n}"),
+        (Task::Pose, n) => bail!("--{what}: a pose robot needs x,y,z,roll,pitch,yaw (6 values), got {n}"),
+    }
+}
+
+fn build_map(robot: &Robot, m: &MapOpts, eps: f64) -> Result<Option<aspects::Aspects>> {
+    let on = match m.map.as_str() {
+        "on" => true,
+        "off" => false,
+        "auto" => robot.task == Task::Position,
+        other => bail!("--map: `{other}` is not one of auto, on, off"),
+    };
+    if !on {
+        return Ok(None);
+    }
+    let settings = aspects::AspectSettings {
+        eps,
+        resolution: vec![m.map_resolution],
+        ..aspects::AspectSettings::default()
+    };
+    Ok(Some(aspects::build(robot, &settings).context("building the aspect map")?))
+}
+
+fn ptp_cmd(a: PtpArgs) -> Result<ExitCode> {
+    let robot = load_robot(&a.robot)?;
+    let z0 = parse_pose(&robot, a.from.as_ref(), a.from_q.as_ref(), "from", a.deg)?;
+    let zt = parse_pose(&robot, a.to.as_ref(), a.to_q.as_ref(), "to", a.deg)?;
+    let s = load_settings(&a.opts)?;
+    let map = build_map(&robot, &a.map, s.eps)?;
+    let rep =
+        plan::ptp(&robot, &z0, &zt, map.as_ref().map(|m| m.as_map()), &aspects::PathSettings::default(), &s)?;
+    report_plan(&robot, &rep, &a.opts, &s, map.is_some())
+}
+
+fn amc_cmd(a: AmcArgs) -> Result<ExitCode> {
+    let robot = load_robot(&a.robot)?;
+    let q0 = parse_cfg(&robot, &a.q0, "--q0", a.deg)?;
+    let s = load_settings(&a.opts)?;
+    let map = build_map(&robot, &a.map, s.eps)?;
+    let rep =
+        plan::amc(&robot, &q0, map.as_ref().map(|m| m.as_map()), &aspects::PathSettings::default(), &s)?;
+    report_plan(&robot, &rep, &a.opts, &s, map.is_some())
+}
+
+fn report_plan(
+    robot: &Robot,
+    rep: &plan::PlanReport,
+    o: &OcpOpts,
+    s: &OcpSettings,
+    with_map: bool,
+) -> Result<ExitCode> {
+    let rows: Vec<serde_json::Value> = rep
+        .pairs
+        .iter()
+        .map(|p| {
+            json!({
+                "index": p.index, "q0": p.q0, "qT": p.qt, "connected": p.connected,
+                "path_points": p.path_points, "status": p.result.status.as_str(), "T": p.result.t,
+                "iterations": p.result.iterations, "solve_ms": p.result.solve_ms,
+                "verification_passed": p.result.verification.as_ref().map(|v| v.passed),
+            })
+        })
+        .collect();
+    let summary = json!({
+        "robot": robot.name, "pairs": rows, "best": rep.best.map(|b| rep.pairs[b].index),
+        "best_T": rep.best.and_then(|b| rep.pairs[b].result.t), "total_ms": rep.total_ms,
+        "aspect_map": with_map, "settings": serde_json::to_value(s)?, "version": env!("CARGO_PKG_VERSION"),
+    });
+    if let Some(dir) = &o.out {
+        let dir = Path::new(dir);
+        match rep.best {
+            Some(b) => {
+                let best = &rep.pairs[b];
+                let mut bs = result_json(&best.result);
+                if let Some(obj) = bs.as_object_mut() {
+                    obj.insert("plan".into(), summary.clone());
+                }
+                write_outputs(dir, robot, &best.result, &bs, s)?;
+            }
+            None => {
+                std::fs::create_dir_all(dir)
+                    .with_context(|| format!("--out: cannot create `{}`", dir.display()))?;
+                write_atomic(&dir.join("summary.json"), serde_json::to_string_pretty(&summary)?.as_bytes())?;
+            }
+        }
+    }
+    if o.json {
+        print_json(&summary)?;
+    } else {
+        println!("{:>3}  {:<20} {:>9} {:>5} {:>9}  q0 -> qT", "#", "status", "T (s)", "QPs", "ms");
+        for p in &rep.pairs {
+            println!(
+                "{:>3}  {:<20} {:>9} {:>5} {:>9.1}  {} -> {}",
+                p.index,
+                p.result.status.as_str(),
+                p.result.t.map(|t| format!("{t:.4}")).unwrap_or_else(|| "-".into()),
+                p.result.iterations,
+                p.result.solve_ms,
+                fmt_list(&p.q0, 3),
+                fmt_list(&p.qt, 3)
+            );
+        }
+        match rep.best {
+            Some(b) => println!(
+                "best: pair {} with T = {:.6} s",
+                rep.pairs[b].index,
+                rep.pairs[b].result.t.unwrap_or(f64::NAN)
+            ),
+            None => println!("best: none (no pair is optimal)"),
+        }
+        println!("total {:.1} ms over {} pairs", rep.total_ms, rep.pairs.len());
+    }
+    Ok(if rep.best.is_some() { ExitCode::SUCCESS } else { ExitCode::from(1) })
 }

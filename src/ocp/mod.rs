@@ -19,6 +19,9 @@
 //! assert!(r.verification.unwrap().passed);
 //! ```
 
+// Index loops over joints and nodes read best in this numerical code.
+#![allow(clippy::needless_range_loop)]
+
 pub mod guess;
 pub mod settings;
 pub mod sqp;

@@ -110,7 +110,9 @@ pub fn plan_pairs(
         .iter()
         .enumerate()
         .filter(|(_, p)| p.result.status == OcpStatus::Optimal)
-        .min_by(|a, b| a.1.result.t.unwrap_or(f64::INFINITY).total_cmp(&b.1.result.t.unwrap_or(f64::INFINITY)))
+        .min_by(|a, b| {
+            a.1.result.t.unwrap_or(f64::INFINITY).total_cmp(&b.1.result.t.unwrap_or(f64::INFINITY))
+        })
         .map(|(i, _)| i);
     Ok(PlanReport { pairs: out, best, total_ms: t0.elapsed().as_secs_f64() * 1e3 })
 }
@@ -140,9 +142,7 @@ pub fn amc(
 ) -> Result<PlanReport, PlanError> {
     let z = Target::from_q(robot, q0);
     let cands = ik::candidates_q0(robot, q0, &z)?;
-    let same_mod_2pi = |q: &[f64]| {
-        q.iter().zip(q0).all(|(a, b)| crate::math::angle_distance(*a, *b) < 1e-6)
-    };
+    let same_mod_2pi = |q: &[f64]| q.iter().zip(q0).all(|(a, b)| crate::math::angle_distance(*a, *b) < 1e-6);
     let pairs: Vec<(Vec<f64>, Vec<f64>)> =
         cands.into_iter().filter(|c| !same_mod_2pi(&c.q)).map(|c| (q0.to_vec(), c.q)).collect();
     plan_pairs(robot, &pairs, map, path_settings, s)

@@ -160,12 +160,41 @@ fn newton(robot: &Robot, start: Vector2<f64>, tol: f64) -> Option<Vector2<f64>> 
     // Accept with the best kernel column at the root.
     let col = best_column(robot, &x);
     let (d, c, scale) = residual(robot, &x, col);
-    if d.abs() < tol && scale > 0.0 && (c / scale).abs() < tol.sqrt() * 1e-2 {
+    if d.abs() < tol && scale > 0.0 && (c / scale).abs() < tol.sqrt() * 1e-2 && image_reverses(robot, [x[0], x[1]], 1e-3) {
         Some(Vector2::new(wrap_to_pi(x[0]), wrap_to_pi(x[1])))
     } else {
         None
     }
 }
+
+/// Check that a point of the singular curve is a cusp of the critical curve: follow the singular curve through it
+/// (Newton back onto D = 0 from steps along its tangent) and map it to the (rho, z) section:
+/// at a cusp the image comes in and leaves along the same direction (the curve reverses),
+/// at a regular point of the critical curve it goes straight through.
+pub fn image_reverses(r: &Robot, c: [f64; 2], s: f64) -> bool {
+    use crate::kinematics::fk;
+    let on_curve = |mut x: Vector2<f64>| {
+        for _ in 0..50 {
+            let (d, g) = det_j_gradient(r, &[0.0, x[0], x[1]]);
+            let gv = Vector2::new(g[1], g[2]);
+            x -= gv * (d / gv.norm_squared());
+        }
+        x
+    };
+    let x0 = Vector2::new(c[0], c[1]);
+    let (_, g) = det_j_gradient(r, &[0.0, c[0], c[1]]);
+    let t = Vector2::new(-g[2], g[1]).normalize();
+    let img = |x: Vector2<f64>| {
+        let p = fk(r, &[0.0, x[0], x[1]]).pos;
+        Vector2::new((p.x * p.x + p.y * p.y).sqrt(), p.z)
+    };
+    let p0 = img(x0);
+    let pa = img(on_curve(x0 + t * s)) - p0;
+    let pb = img(on_curve(x0 - t * s)) - p0;
+    // A stationary image (a degenerate curve along which FK is constant) is not a cusp.
+    pa.norm() > 1e-9 * s && pb.norm() > 1e-9 * s && pa.normalize().dot(&pb.normalize()) > 0.9
+}
+
 
 /// Find every cusp point of a 3R positioning robot on the `(q2, q3)` torus.
 ///
@@ -237,33 +266,6 @@ mod tests {
         let r = bundled("orth3r").unwrap();
         let v = find_cusps(&r, &CuspSettings::default()).unwrap();
         assert_eq!(v.cusps.len(), 4, "{:?}", v.cusps);
-    }
-
-    /// Independent check that a found point is a cusp: follow the singular curve through it
-    /// (Newton back onto D = 0 from steps along its tangent) and map it to the (rho, z) section:
-    /// at a cusp the image comes in and leaves along the same direction (the curve reverses),
-    /// at a regular point of the critical curve it goes straight through.
-    fn image_reverses(r: &Robot, c: [f64; 2], s: f64) -> bool {
-        use crate::kinematics::fk;
-        let on_curve = |mut x: Vector2<f64>| {
-            for _ in 0..50 {
-                let (d, g) = det_j_gradient(r, &[0.0, x[0], x[1]]);
-                let gv = Vector2::new(g[1], g[2]);
-                x -= gv * (d / gv.norm_squared());
-            }
-            x
-        };
-        let x0 = Vector2::new(c[0], c[1]);
-        let (_, g) = det_j_gradient(r, &[0.0, c[0], c[1]]);
-        let t = Vector2::new(-g[2], g[1]).normalize();
-        let img = |x: Vector2<f64>| {
-            let p = fk(r, &[0.0, x[0], x[1]]).pos;
-            Vector2::new((p.x * p.x + p.y * p.y).sqrt(), p.z)
-        };
-        let p0 = img(x0);
-        let pa = img(on_curve(x0 + t * s)) - p0;
-        let pb = img(on_curve(x0 - t * s)) - p0;
-        pa.normalize().dot(&pb.normalize()) > 0.9
     }
 
     #[test]

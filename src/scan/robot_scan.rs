@@ -35,6 +35,9 @@ pub struct ScanSettings {
     pub stop_after: usize,
     /// Compute the cusp verdict for 3R robots. Default true.
     pub cusp_verdict: bool,
+    /// Extra poses sampled around each cusp configuration (3R, when the cusp verdict is on).
+    /// Default 40.
+    pub cusp_samples: usize,
     /// Cusp-search settings.
     pub cusps: CuspSettings,
     /// IK settings.
@@ -52,6 +55,7 @@ impl Default for ScanSettings {
             seed: 1,
             stop_after: 0,
             cusp_verdict: true,
+            cusp_samples: 40,
             cusps: CuspSettings::default(),
             ik: IkSettings::default(),
             path: PathSettings::default(),
@@ -257,6 +261,24 @@ pub fn scan_robot(robot: &Robot, settings: &ScanSettings) -> Result<ScanReport, 
             }
         })
         .collect();
+    // For 3R robots, also sample around the cusp configurations: the regions where IKS share
+    // an aspect are thinnest there. (The verdict still rests on the map and a verified path.)
+    let cusp = if settings.cusp_verdict && robot.task == Task::Position {
+        find_cusps(robot, &settings.cusps)
+    } else {
+        None
+    };
+    let mut samples = samples;
+    if let Some(c) = &cusp {
+        for (k, cq) in c.cusps.iter().enumerate() {
+            for m in 0..settings.cusp_samples {
+                let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(settings.seed ^ (0xC05F_0000 + (k * 100_000 + m) as u64));
+                let r = 10f64.powf(rng.random_range(-3.0..-1.0));
+                let a = rng.random_range(0.0..std::f64::consts::TAU);
+                samples.push(vec![rng.random_range(-3.0..3.0), cq[0] + r * a.cos(), cq[1] + r * a.sin()]);
+            }
+        }
+    }
     let outcomes: Vec<PoseOutcome> = samples
         .into_par_iter()
         .filter_map(|q| {
@@ -306,11 +328,6 @@ pub fn scan_robot(robot: &Robot, settings: &ScanSettings) -> Result<ScanReport, 
             Err(e) => notes.push(format!("witness candidate rejected: {e}")),
         }
     }
-    let cusp = if settings.cusp_verdict && robot.task == Task::Position {
-        find_cusps(robot, &settings.cusps)
-    } else {
-        None
-    };
     let cuspidal = witness.is_some();
     let disagreement = cusp.as_ref().filter(|c| c.genericity.is_generic()).map(|c| c.cuspidal != cuspidal);
     let poses = outcomes.len();

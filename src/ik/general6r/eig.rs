@@ -262,6 +262,84 @@ pub fn eigenvalues<const N: usize>(a: &mut [[f64; N]; N], n: usize) -> Option<([
     Some((wr, wi))
 }
 
+/// LU factorisation with partial pivoting of a small dense matrix (row-major, in place).
+#[derive(Clone, Copy, Debug)]
+pub struct Lu<const N: usize> {
+    a: [[f64; N]; N],
+    perm: [usize; N],
+    /// `min |u_ii| / max |u_ii|`: a cheap conditioning indicator (0 for a singular matrix).
+    pub pivot_ratio: f64,
+}
+
+impl<const N: usize> Lu<N> {
+    /// Factorise `a` (row-major).
+    pub fn new(mut a: [[f64; N]; N]) -> Lu<N> {
+        let mut perm = [0usize; N];
+        for (i, p) in perm.iter_mut().enumerate() {
+            *p = i;
+        }
+        let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+        for k in 0..N {
+            let mut piv = k;
+            let mut best = a[k][k].abs();
+            for i in (k + 1)..N {
+                if a[i][k].abs() > best {
+                    best = a[i][k].abs();
+                    piv = i;
+                }
+            }
+            if piv != k {
+                a.swap(piv, k);
+                perm.swap(piv, k);
+            }
+            let d = a[k][k];
+            lo = lo.min(d.abs());
+            hi = hi.max(d.abs());
+            if d != 0.0 {
+                let inv = 1.0 / d;
+                for i in (k + 1)..N {
+                    let f = a[i][k] * inv;
+                    a[i][k] = f;
+                    if f != 0.0 {
+                        let (top, bottom) = a.split_at_mut(i);
+                        let rk = &top[k];
+                        let ri = &mut bottom[0];
+                        for j in (k + 1)..N {
+                            ri[j] -= f * rk[j];
+                        }
+                    }
+                }
+            }
+        }
+        Lu { a, perm, pivot_ratio: if hi > 0.0 { lo / hi } else { 0.0 } }
+    }
+
+    /// Solve `A x = b`; `false` (and `b` unspecified) if a pivot is zero.
+    pub fn solve(&self, b: &mut [f64; N]) -> bool {
+        let mut x = [0.0f64; N];
+        for i in 0..N {
+            let mut s = b[self.perm[i]];
+            for j in 0..i {
+                s -= self.a[i][j] * x[j];
+            }
+            x[i] = s;
+        }
+        for i in (0..N).rev() {
+            let mut s = x[i];
+            for j in (i + 1)..N {
+                s -= self.a[i][j] * x[j];
+            }
+            let d = self.a[i][i];
+            if d == 0.0 {
+                return false;
+            }
+            x[i] = s / d;
+        }
+        *b = x;
+        true
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -269,6 +347,25 @@ mod tests {
 
     /// Same eigenvalues as nalgebra's Schur form on seeded random and companion-like matrices
     /// (sorted, to 1e-8 relative).
+    #[test]
+    fn lu_solves() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(19);
+        let m = nalgebra::SMatrix::<f64, 12, 12>::from_fn(|_, _| rng.random_range(-1.0..1.0));
+        let b = nalgebra::SVector::<f64, 12>::from_fn(|_, _| rng.random_range(-1.0..1.0));
+        let mut a = [[0.0; 12]; 12];
+        for i in 0..12 {
+            for j in 0..12 {
+                a[i][j] = m[(i, j)];
+            }
+        }
+        let lu = Lu::new(a);
+        let mut x: [f64; 12] = std::array::from_fn(|i| b[i]);
+        assert!(lu.solve(&mut x));
+        let xv = nalgebra::SVector::<f64, 12>::from_fn(|i, _| x[i]);
+        assert!((m * xv - b).norm() < 1e-12);
+        assert!(lu.pivot_ratio > 0.0 && lu.pivot_ratio <= 1.0);
+    }
+
     #[test]
     fn matches_nalgebra() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(17);

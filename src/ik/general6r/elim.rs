@@ -41,6 +41,7 @@
 //! `phi_6`.
 
 use super::dh::{dh_const, DhChain};
+use super::eig::Lu;
 use crate::math::Frame;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::gevd::{gevd_real, gevd_scratch, ComputeEigenvectors};
@@ -134,6 +135,11 @@ pub struct Deflation {
     pub keep: usize,
 }
 
+
+/// Row-major copy of a 12 x 12 matrix.
+fn rows_of(m: &SMatrix<f64, 12, 12>) -> [[f64; 12]; 12] {
+    std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)]))
+}
 
 fn scaled(f: &Frame, s: f64) -> Frame {
     Frame::new(f.rot, f.pos / s)
@@ -549,21 +555,20 @@ impl Pencil<'_> {
     /// Null vector of the matrix at angle `psi` by one step of inverse iteration.
     pub fn null_vector(&self, psi: f64) -> SVector<f64, 12> {
         let a = self.at_angle(psi);
-        let lu = a.lu();
-        let mut x = SVector::<f64, 12>::from_fn(|i, _| ((1 + 5 * i) as f64 * 0.618_033_988_7).fract() + 0.25);
-        for _ in 0..1 {
-            match lu.solve(&x) {
-                Some(y) if y.iter().all(|v| v.is_finite()) && y.norm() > 0.0 => x = y / y.norm(),
-                _ => {
-                    // Exactly singular LU: the null vector from the SVD.
-                    let svd = a.svd(false, true);
-                    let vt = svd.v_t.unwrap();
-                    let k = svd.singular_values.imin();
-                    return vt.row(k).transpose();
-                }
-            }
+        let lu = Lu::new(rows_of(&a));
+        let mut x: [f64; 12] = std::array::from_fn(|i| ((1 + 5 * i) as f64 * 0.618_033_988_7).fract() + 0.25);
+        let ok = lu.solve(&mut x);
+        let n = x.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if ok && n.is_finite() && n > 0.0 {
+            return SVector::<f64, 12>::from_fn(|i, _| x[i] / n);
         }
-        x
+        // Exactly singular LU: the null vector from the SVD.
+        let svd = a.svd(false, true);
+        let k = svd.singular_values.imin();
+        match svd.v_t {
+            Some(vt) => vt.row(k).transpose(),
+            None => SVector::<f64, 12>::zeros(),
+        }
     }
 
     /// Roots by the standard eigenproblem of a 24 x 24 companion matrix (Francis QR,
@@ -574,31 +579,25 @@ impl Pencil<'_> {
     /// 2 C' u + F(psi0)`; `psi0` is the one of 8 angles where the leading coefficient
     /// `F(psi0 + pi)` is best conditioned, so that it can be inverted and no root is at
     /// infinity. Real eigenvalues and complex ones with `|Im u| <= real_tol (1 + |u|)` (real
-    /// part) are returned; null vectors by inverse iteration. `None` if every leading
-    /// coefficient is numerically singular (singular pencil) or the Schur form failed.
-    pub fn roots_eig(&self, real_tol: f64, out: &mut Vec<Root>) -> Option<()> {
+    /// part) are returned; null vectors by inverse iteration. Returns the pivot ratio of the
+    /// leading coefficient used (near 0 for a nearly singular pencil), `None` if every leading
+    /// coefficient is numerically singular (singular pencil) or the QR iteration failed.
+    pub fn roots_eig(&self, real_tol: f64, out: &mut Vec<Root>) -> Option<f64> {
         use std::f64::consts::PI;
         let a = (self.s[0] + self.s[2]) * 0.5;
         let b = (self.s[0] - self.s[2]) * 0.5;
         let c = self.s[1] * 0.5;
-        let mut best: Option<(f64, f64, nalgebra::LU<f64, nalgebra::Const<12>, nalgebra::Const<12>>)> = None;
+        let mut best: Option<(f64, f64, Lu<12>)> = None;
         for k in 0..8 {
             let psi0 = 0.3 + PI * k as f64 / 8.0;
             let (sn, cs) = psi0.sin_cos();
             // F(psi0 + pi) = A - B cos psi0 - C sin psi0.
-            let lead = a - b * cs - c * sn;
-            let lu = lead.lu();
-            let u = lu.u();
-            let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
-            for i in 0..12 {
-                lo = lo.min(u[(i, i)].abs());
-                hi = hi.max(u[(i, i)].abs());
-            }
-            let q = lo / hi.max(1e-300);
+            let lu = Lu::new(rows_of(&(a - b * cs - c * sn)));
+            let q = lu.pivot_ratio;
             if best.as_ref().is_none_or(|(bq, _, _)| q > *bq) {
                 best = Some((q, psi0, lu));
             }
-            if q > 0.05 {
+            if q > 1e-3 {
                 break;
             }
         }
@@ -609,33 +608,52 @@ impl Pencil<'_> {
         let (sn, cs) = psi0.sin_cos();
         let bp = b * cs + c * sn;
         let cp = c * cs - b * sn;
-        let k0 = lu.solve(&(a + bp))?;
-        let k1 = lu.solve(&(cp * 2.0))?;
+        // [K0 K1] = L^-1 [F(psi0), 2 C'] (monic quadratic u^2 + K1 u + K0); kk[col][row].
+        let f0 = a + bp;
+        let mut kk = [[0.0f64; 12]; 24];
+        for (j, col) in kk.iter_mut().enumerate() {
+            for i in 0..12 {
+                col[i] = if j < 12 { f0[(i, j)] } else { 2.0 * cp[(i, j - 12)] };
+            }
+            if !lu.solve(col) {
+                return None;
+            }
+        }
         let mut cm = [[0.0f64; 24]; 24];
         let n = match &self.form.deflation {
             None => {
                 for i in 0..12 {
                     cm[i][12 + i] = 1.0;
-                    for j in 0..12 {
-                        cm[12 + i][j] = -k0[(i, j)];
-                        cm[12 + i][12 + j] = -k1[(i, j)];
+                    for j in 0..24 {
+                        cm[12 + i][j] = -kk[j][i];
                     }
                 }
                 24
             }
             Some(d) => {
-                // T = W^T C W with C = [0 I; -K0 -K1].
+                // T = W^T C W with C = [0 I; -K0 -K1]: C W = [W_bottom; -[K0 K1] W].
                 let k = d.keep;
                 let w = &d.w;
-                let mut cw = SMatrix::<f64, 24, 24>::zeros();
-                let wt = w.fixed_rows::<12>(0);
-                let wb = w.fixed_rows::<12>(12);
-                cw.fixed_rows_mut::<12>(0).copy_from(&wb);
-                cw.fixed_rows_mut::<12>(12).copy_from(&(-(k0 * wt) - k1 * wb));
-                let t = w.transpose() * cw;
+                let mut cw = [[0.0f64; 24]; 24]; // cw[col][row]
+                for c in 0..k {
+                    for r in 0..12 {
+                        cw[c][r] = w[(12 + r, c)];
+                    }
+                    for r in 0..12 {
+                        let mut acc = 0.0;
+                        for j in 0..24 {
+                            acc += kk[j][r] * w[(j, c)];
+                        }
+                        cw[c][12 + r] = -acc;
+                    }
+                }
                 for i in 0..k {
                     for j in 0..k {
-                        cm[i][j] = t[(i, j)];
+                        let mut acc = 0.0;
+                        for r in 0..24 {
+                            acc += w[(r, i)] * cw[j][r];
+                        }
+                        cm[i][j] = acc;
                     }
                 }
                 k
@@ -652,7 +670,75 @@ impl Pencil<'_> {
                 out.push(Root { psi3: psi, v: self.null_vector(psi), real: *im == 0.0 });
             }
         }
-        Some(())
+        Some(q)
+    }
+
+    /// Roots of a cluster of `k` nearly equal eigenvalues around `psi` (rad) whose null
+    /// vectors a single inverse iteration would mix: the `k` right singular vectors of the
+    /// smallest singular values span (approximately) the `k` monomial vectors, which are
+    /// separated by their shift structure `v[b + 1][c] = t4 v[b][c]` (and, separately,
+    /// `v[b][c + 1] = t5 v[b][c]`): a `k x k` eigenproblem `pinv(B) S y = t y`. Every real
+    /// solution is appended as a root at `psi`.
+    pub fn cluster_roots(&self, psi: f64, k: usize, out: &mut Vec<Root>) {
+        const KMAX: usize = 6;
+        let k = k.min(KMAX);
+        if k < 2 {
+            return;
+        }
+        let a = self.at_angle(psi);
+        let svd = a.svd(false, true);
+        let Some(vt) = svd.v_t else {
+            return;
+        };
+        let mut idx: Vec<usize> = (0..12).collect();
+        idx.sort_by(|&i, &j| svd.singular_values[i].total_cmp(&svd.singular_values[j]));
+        let vs: Vec<SVector<f64, 12>> = idx[..k].iter().map(|&i| vt.row(i).transpose()).collect();
+        let (nb, nc) = if self.form.choice.mult_t5 { (3, 4) } else { (4, 3) };
+        for shift_t5 in [false, true] {
+            let mut pairs = Vec::with_capacity(12);
+            for b in 0..nb {
+                for c in 0..nc {
+                    if !shift_t5 && b + 1 < nb {
+                        pairs.push((nc * b + c, nc * (b + 1) + c));
+                    }
+                    if shift_t5 && c + 1 < nc {
+                        pairs.push((nc * b + c, nc * b + c + 1));
+                    }
+                }
+            }
+            let m = pairs.len();
+            let bm = nalgebra::DMatrix::<f64>::from_fn(m, k, |r, j| vs[j][pairs[r].0]);
+            let sm = nalgebra::DMatrix::<f64>::from_fn(m, k, |r, j| vs[j][pairs[r].1]);
+            let Ok(mm) = bm.svd(true, true).solve(&sm, 1e-12) else {
+                continue;
+            };
+            let mut arr = [[0.0f64; KMAX]; KMAX];
+            for i in 0..k {
+                for j in 0..k {
+                    arr[i][j] = mm[(i, j)];
+                }
+            }
+            let Some((wr, wi)) = super::eig::eigenvalues(&mut arr, k) else {
+                continue;
+            };
+            let scale = mm.norm().max(1e-300);
+            for e in 0..k {
+                if wi[e].abs() > 1e-6 * (scale + wr[e].abs()) {
+                    continue;
+                }
+                let shifted = &mm - nalgebra::DMatrix::<f64>::identity(k, k) * wr[e];
+                let sv = shifted.svd(false, true);
+                let Some(yt) = sv.v_t else {
+                    continue;
+                };
+                let y = yt.row(sv.singular_values.imin()).transpose();
+                let mut v = SVector::<f64, 12>::zeros();
+                for j in 0..k {
+                    v += vs[j] * y[j];
+                }
+                out.push(Root { psi3: psi, v, real: false });
+            }
+        }
     }
 
     /// Back-substitute a root: `phi4, phi5` from the monomial vector, `(c1, s1, c2, s2)` from

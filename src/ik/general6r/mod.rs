@@ -42,7 +42,7 @@ use dh::{DhChain, DhError};
 use elim::{Choice, Formulation, Root};
 use rand::{Rng, SeedableRng};
 use std::collections::HashMap;
-use std::sync::{OnceLock, RwLock};
+use std::sync::{Arc, OnceLock, RwLock};
 
 /// How the roots of the matrix quadratic are computed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -59,7 +59,7 @@ pub enum RootMethod {
 pub struct General6r<'r> {
     robot: &'r Robot,
     dh: DhChain,
-    forms: Vec<Formulation>,
+    forms: Arc<Vec<Formulation>>,
     method: RootMethod,
 }
 
@@ -69,6 +69,24 @@ const DELTA: [f64; 3] = [0.618_033_988_7, -1.236_067_977_5, 2.213_7];
 const EIG_REAL_TOL: f64 = 1e-4;
 /// Complex QZ eigenvalues with a relative imaginary part below this are tried (real part).
 const QZ_REAL_TOL: f64 = 1e-4;
+/// A pencil whose best leading-coefficient pivot ratio is below this counts as nearly singular
+/// (about 0.3 % of random CRX poses).
+const NEAR_SINGULAR_PIVOT: f64 = 1e-3;
+/// Size of the pose perturbations for nearly singular pencils (rad, and m per char_length).
+const PERTURBATION: f64 = 2e-2;
+/// Roots closer than this (rad, in the half-angle parameter) form a cluster (see
+/// [`elim::Pencil::cluster_roots`]).
+const CLUSTER_GAP: f64 = 1e-2;
+/// Candidates with an initial residual above this (m or rad) get at most `POOR_ITER` Newton
+/// steps: every candidate of a true solution starts far below it (the eigenvalues are accurate
+/// to about 1e-8), while structural spurious roots (e.g. `q5 = 0` of a spherical wrist) start
+/// at 0.1 - 1 and only converge, if at all, to solutions already found.
+const POOR_START: f64 = 1e-2;
+/// Newton steps allowed from a poor start.
+const POOR_ITER: usize = 8;
+/// Solutions whose scaled Jacobian has `sigma_min < PARTNER_SIGMA * sigma_max` get a partner
+/// search along the null direction.
+const PARTNER_SIGMA: f64 = 1e-3;
 /// Random configurations of the formulation self-test.
 const CALIBRATION_SAMPLES: usize = 16;
 
@@ -95,9 +113,11 @@ pub fn all_choices() -> Vec<Choice> {
 }
 
 type Key = [u64; 18];
+/// Prepared formulations per DH geometry; cleared when it holds this many.
+const CACHE_CAPACITY: usize = 256;
 
-fn cache() -> &'static RwLock<HashMap<Key, Vec<Choice>>> {
-    static CACHE: OnceLock<RwLock<HashMap<Key, Vec<Choice>>>> = OnceLock::new();
+fn cache() -> &'static RwLock<HashMap<Key, Arc<Vec<Formulation>>>> {
+    static CACHE: OnceLock<RwLock<HashMap<Key, Arc<Vec<Formulation>>>>> = OnceLock::new();
     CACHE.get_or_init(|| RwLock::new(HashMap::new()))
 }
 
@@ -113,22 +133,30 @@ fn key_of(dh: &DhChain) -> Key {
 
 impl<'r> General6r<'r> {
     /// Prepare the solver of a 6-joint robot, choosing its formulation (see the module docs).
+    ///
+    /// The choice and the pose-independent parts of the elimination are cached per DH
+    /// geometry `(a, alpha, d)` (process-wide, at most 256 geometries), so repeated calls for
+    /// the same robot cost only the DH extraction.
     pub fn new(robot: &'r Robot) -> Result<General6r<'r>, DhError> {
         let dh = DhChain::from_robot(robot)?;
         let key = key_of(&dh);
         let cached = cache().read().ok().and_then(|c| c.get(&key).cloned());
-        let choices = match cached {
-            Some(c) => c,
+        let forms = match cached {
+            Some(f) => f,
             None => {
-                let c = calibrate(robot, &dh);
+                let scale = length_scale(&dh);
+                let choices = calibrate(robot, &dh);
+                let f: Arc<Vec<Formulation>> =
+                    Arc::new(choices.iter().map(|c| Formulation::new(&dh, *c, DELTA, scale)).collect());
                 if let Ok(mut w) = cache().write() {
-                    w.insert(key, c.clone());
+                    if w.len() >= CACHE_CAPACITY {
+                        w.clear();
+                    }
+                    w.insert(key, f.clone());
                 }
-                c
+                f
             }
         };
-        let scale = length_scale(&dh);
-        let forms = choices.iter().map(|c| Formulation::new(&dh, *c, DELTA, scale)).collect();
         Ok(General6r { robot, dh, forms, method: RootMethod::Eig })
     }
 
@@ -140,7 +168,7 @@ impl<'r> General6r<'r> {
     ) -> Result<General6r<'r>, DhError> {
         let dh = DhChain::from_robot(robot)?;
         let scale = length_scale(&dh);
-        let forms = choices.iter().map(|c| Formulation::new(&dh, *c, DELTA, scale)).collect();
+        let forms = Arc::new(choices.iter().map(|c| Formulation::new(&dh, *c, DELTA, scale)).collect());
         Ok(General6r { robot, dh, forms, method })
     }
 
@@ -161,27 +189,45 @@ impl<'r> General6r<'r> {
 
     /// Raw candidates (robot joint values, rad, wrapped, not polished) of every formulation.
     pub fn candidates(&self, target: &Frame) -> Vec<[f64; 6]> {
+        self.candidates_info(target).0
+    }
+
+    /// Candidates and the smallest pivot ratio of the leading coefficients used (near 0 when a
+    /// pencil is nearly singular; 1 with the QZ).
+    fn candidates_info(&self, target: &Frame) -> (Vec<[f64; 6]>, f64) {
         let t = self.dh.base.inverse().mul(target).mul(&self.dh.tool.inverse());
         let mut out = Vec::new();
+        let mut min_pivot: f64 = 1.0;
         let mut roots: Vec<Root> = Vec::with_capacity(24);
-        for f in &self.forms {
+        for f in self.forms.iter() {
             let pencil = f.pencil(&t);
             roots.clear();
             let ok = match self.method {
                 RootMethod::Eig => pencil.roots_eig(EIG_REAL_TOL, &mut roots),
                 RootMethod::Qz => None,
             };
-            if ok.is_none() {
-                roots.clear();
-                // Singular leading coefficient everywhere, or QZ requested: the QZ.
-                let _ = pencil.roots_qz(QZ_REAL_TOL, &mut roots);
+            match ok {
+                Some(p) => min_pivot = min_pivot.min(p),
+                None => {
+                    if self.method == RootMethod::Eig {
+                        min_pivot = 0.0;
+                    }
+                    roots.clear();
+                    // Singular leading coefficient everywhere, or QZ requested: the QZ.
+                    let _ = pencil.roots_qz(QZ_REAL_TOL, &mut roots);
+                }
+            }
+            // Clusters of nearly equal roots: their null vectors mix; separate them.
+            let n_ind = roots.len();
+            for (center, k) in clusters(&roots[..n_ind], CLUSTER_GAP) {
+                pencil.cluster_roots(center, k, &mut roots);
             }
             for r in &roots {
                 let th = pencil.back_substitute(r);
                 out.push(std::array::from_fn(|i| wrap_to_pi(th[i] - self.dh.offset[i])));
             }
         }
-        out
+        (out, min_pivot)
     }
 
     /// Every solution of `target` (world tool pose): wrapped to (-pi, pi], residual
@@ -198,25 +244,38 @@ impl<'r> General6r<'r> {
                 true
             }
         };
-        for mut q in self.candidates(target) {
-            let r = polish::polish(self.robot, &mut q, target, tol, settings.max_polish_iter, 0.5);
-            if r <= tol {
-                add(q, &mut out);
+        let mut jacs: Vec<nalgebra::Matrix6<f64>> = Vec::with_capacity(16);
+        let (mut cands, min_pivot) = self.candidates_info(target);
+        if min_pivot < NEAR_SINGULAR_PIVOT {
+            // Nearly singular pencil (the pose is close to one where the elimination
+            // degenerates): also solve slightly moved poses and polish back.
+            for k in 0..2 {
+                cands.extend(self.candidates(&perturbed(target, k, self.robot.char_length)));
+            }
+        }
+        for mut q in cands {
+            let p = polish::polish_budgeted(
+                self.robot,
+                &mut q,
+                target,
+                tol,
+                settings.max_polish_iter,
+                0.5,
+                POOR_START,
+                POOR_ITER,
+            );
+            if p.residual <= tol && add(q, &mut out) {
+                jacs.push(p.jacobian);
             }
         }
         // Near-double roots: look for a partner along the null direction of J.
         let n0 = out.len();
         for i in 0..n0 {
             let q = out[i];
-            let jm = kinematics::jacobian(self.robot, &q);
-            let svd = jm.svd(false, true);
-            let sv = svd.singular_values;
-            let k = sv.imin();
-            if sv[k] > 1e-2 * sv.max() {
+            let Some(v) = polish::near_singular_direction_of(self.robot, jacs[i], PARTNER_SIGMA) else {
                 continue;
-            }
-            let v = svd.v_t.unwrap().row(k).transpose();
-            for eps in [1e-3, 1e-2, 3e-2, 0.1, 0.3] {
+            };
+            for eps in [1e-4, 1e-3, 1e-2, 0.1] {
                 for sgn in [1.0, -1.0] {
                     let mut qs: [f64; 6] = std::array::from_fn(|j| q[j] + sgn * eps * v[j]);
                     let r = polish::polish(self.robot, &mut qs, target, tol, settings.max_polish_iter, 0.2);
@@ -228,6 +287,53 @@ impl<'r> General6r<'r> {
         }
         out
     }
+}
+
+/// `target` moved by a fixed small rigid motion number `k` ([`PERTURBATION`]).
+fn perturbed(target: &Frame, k: usize, length: f64) -> Frame {
+    let axes = [[0.48, -0.6, 0.64], [-0.8, 0.36, 0.48]];
+    let a = nalgebra::Vector3::from(axes[k % 2]).normalize();
+    let rot = nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(a), PERTURBATION);
+    let l = if length > 0.0 { length } else { 1.0 };
+    let d = Frame::new(*rot.matrix(), nalgebra::Vector3::new(a.y, a.z, a.x) * (PERTURBATION * l));
+    target.mul(&d)
+}
+
+/// Clusters `(circular mean, size >= 2)` of root angles closer than `gap` (rad) on the circle.
+fn clusters(roots: &[Root], gap: f64) -> Vec<(f64, usize)> {
+    use std::f64::consts::PI;
+    let n = roots.len();
+    if n < 2 {
+        return Vec::new();
+    }
+    let mut a: Vec<f64> = roots.iter().map(|r| wrap_to_pi(r.psi3)).collect();
+    a.sort_by(f64::total_cmp);
+    // Start after the largest circular gap, so no cluster straddles the start.
+    let gaps: Vec<f64> = (0..n).map(|i| if i + 1 < n { a[i + 1] - a[i] } else { a[0] + 2.0 * PI - a[n - 1] }).collect();
+    let start = (0..n).max_by(|&i, &j| gaps[i].total_cmp(&gaps[j])).map_or(0, |i| (i + 1) % n);
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i < n {
+        let first = a[(start + i) % n];
+        let mut unwrapped = vec![first];
+        let mut j = i + 1;
+        while j < n {
+            let prev = *unwrapped.last().unwrap_or(&first);
+            let x = a[(start + j) % n];
+            let d = wrap_to_pi(x - prev);
+            if d.abs() >= gap {
+                break;
+            }
+            unwrapped.push(prev + d);
+            j += 1;
+        }
+        if unwrapped.len() >= 2 {
+            let mean = unwrapped.iter().sum::<f64>() / unwrapped.len() as f64;
+            out.push((wrap_to_pi(mean), unwrapped.len()));
+        }
+        i = j;
+    }
+    out
 }
 
 /// The formulation self-test of a DH geometry: see the module docs.
@@ -243,7 +349,7 @@ fn calibrate(robot: &Robot, dh: &DhChain) -> Vec<Choice> {
         let s = General6r {
             robot,
             dh: dh.clone(),
-            forms: vec![Formulation::new(dh, c, DELTA, scale)],
+            forms: Arc::new(vec![Formulation::new(dh, c, DELTA, scale)]),
             method: RootMethod::Eig,
         };
         let mut ok = 0;

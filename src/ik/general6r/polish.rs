@@ -85,7 +85,53 @@ pub fn polish(
     max_iter: usize,
     max_step: f64,
 ) -> f64 {
+    polish_from(robot, q, target, tol, max_iter, max_step, None).0
+}
+
+/// Result of [`polish_budgeted`].
+#[derive(Clone, Copy, Debug)]
+pub struct Polished {
+    /// Final residual (m or rad).
+    pub residual: f64,
+    /// Residual of the start.
+    pub initial: f64,
+    /// Geometric Jacobian at the final configuration.
+    pub jacobian: Matrix6<f64>,
+}
+
+/// [`polish`] with a cheaper budget for poor starts: when the initial residual exceeds
+/// `poor_start`, at most `poor_iter` steps are taken. Returns `(final residual, initial
+/// residual)`.
+pub fn polish_budgeted(
+    robot: &Robot,
+    q: &mut [f64; 6],
+    target: &Frame,
+    tol: f64,
+    max_iter: usize,
+    max_step: f64,
+    poor_start: f64,
+    poor_iter: usize,
+) -> Polished {
+    let (residual, initial, jacobian) =
+        polish_from(robot, q, target, tol, max_iter, max_step, Some((poor_start, poor_iter)));
+    Polished { residual, initial, jacobian }
+}
+
+fn polish_from(
+    robot: &Robot,
+    q: &mut [f64; 6],
+    target: &Frame,
+    tol: f64,
+    max_iter: usize,
+    max_step: f64,
+    budget: Option<(f64, usize)>,
+) -> (f64, f64, Matrix6<f64>) {
     let (mut e, mut res, mut jm) = error(robot, q, target);
+    let r0 = res;
+    let max_iter = match budget {
+        Some((poor, k)) if r0 > poor => max_iter.min(k),
+        _ => max_iter,
+    };
     for _ in 0..max_iter {
         if res <= tol * 1e-2 {
             break;
@@ -111,5 +157,56 @@ pub fn polish(
         res = rn;
         jm = jn;
     }
-    residual(robot, q, target)
+    (res, r0, jm)
+}
+
+/// If the geometric Jacobian at `q` (linear rows scaled by `1 / char_length`) has
+/// `sigma_min < ratio * sigma_max`, an approximate right singular vector of `sigma_min`
+/// (unit, joint space), else `None`. Three steps of inverse iteration on `J^T J` with two LUs
+/// (about a microsecond); exactly singular Jacobians give their null vector by SVD.
+pub fn near_singular_direction(robot: &Robot, q: &[f64; 6], ratio: f64) -> Option<Vector6<f64>> {
+    near_singular_direction_of(robot, kinematics::jacobian(robot, q), ratio)
+}
+
+/// [`near_singular_direction`] of a given Jacobian `jm` of `robot`.
+pub fn near_singular_direction_of(robot: &Robot, mut jm: Matrix6<f64>, ratio: f64) -> Option<Vector6<f64>> {
+    let l = if robot.char_length > 0.0 { robot.char_length } else { 1.0 };
+    for c in 0..6 {
+        for r in 0..3 {
+            jm[(r, c)] /= l;
+        }
+    }
+    // sigma_max >= ||J||_F / sqrt(6).
+    let smax_lo = jm.norm() / 6f64.sqrt();
+    let lu = jm.lu();
+    let lut = jm.transpose().lu();
+    let mut x = Vector6::new(0.41, -0.33, 0.57, 0.29, -0.48, 0.36);
+    let mut smin_est = f64::INFINITY;
+    for _ in 0..3 {
+        // y = (J^T J)^-1 x = J^-1 J^-T x
+        let Some(z) = lut.solve(&x) else {
+            return svd_null(&jm);
+        };
+        let Some(y) = lu.solve(&z) else {
+            return svd_null(&jm);
+        };
+        let ny = y.norm();
+        if !ny.is_finite() || ny == 0.0 {
+            return svd_null(&jm);
+        }
+        // ||(J^T J)^-1 x|| / ||x|| <= 1 / sigma_min^2, -> equality as x converges.
+        smin_est = (x.norm() / ny).sqrt();
+        x = y / ny;
+    }
+    if smin_est < ratio * smax_lo {
+        Some(x)
+    } else {
+        None
+    }
+}
+
+fn svd_null(jm: &Matrix6<f64>) -> Option<Vector6<f64>> {
+    let svd = jm.svd(false, true);
+    let k = svd.singular_values.imin();
+    Some(svd.v_t?.row(k).transpose())
 }

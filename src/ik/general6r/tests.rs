@@ -1,8 +1,17 @@
+//! Tests of the general 6R solver. Tolerances: a returned solution reproduces the pose to
+//! `1e-10` (m, rad); a configuration counts as recovered within `1e-8` rad (torus max-norm);
+//! two solutions are distinct beyond `1e-6` rad. Seeds are named at each use.
+
 use super::*;
 use crate::kinematics;
 use crate::robot::bundled;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+
+const ROBOTS: [&str; 4] = ["crx10ial", "ur10", "jaco2n6", "jaco2s6"];
+const TOL_RESIDUAL: f64 = 1e-10;
+const TOL_RECOVER: f64 = 1e-8;
+const TOL_DISTINCT: f64 = 1e-6;
 
 fn random_q(robot: &Robot, rng: &mut ChaCha8Rng) -> [f64; 6] {
     std::array::from_fn(|i| {
@@ -11,17 +20,19 @@ fn random_q(robot: &Robot, rng: &mut ChaCha8Rng) -> [f64; 6] {
     })
 }
 
-/// Independent reference: multi-start Newton from `starts` uniform random configurations.
+/// Independent reference: damped Newton ([`polish::polish`], step <= 0.3 rad, 60 iterations)
+/// from `starts` uniform random configurations on the torus, kept when the residual is
+/// `<= 1e-10`, deduplicated at `1e-6`.
 pub fn multistart(robot: &Robot, target: &Frame, starts: usize, seed: u64) -> Vec<[f64; 6]> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut out: Vec<[f64; 6]> = Vec::new();
     for _ in 0..starts {
         let mut q: [f64; 6] =
             std::array::from_fn(|_| rng.random_range(-std::f64::consts::PI..std::f64::consts::PI));
-        let r = polish::polish(robot, &mut q, target, 1e-10, 60, 0.3);
-        if r <= 1e-10 {
+        let r = polish::polish(robot, &mut q, target, TOL_RESIDUAL, 60, 0.3);
+        if r <= TOL_RESIDUAL {
             let q: [f64; 6] = std::array::from_fn(|i| wrap_to_pi(q[i]));
-            if !out.iter().any(|s| torus_distance(s, &q) < 1e-6) {
+            if !out.iter().any(|s| torus_distance(s, &q) < TOL_DISTINCT) {
                 out.push(q);
             }
         }
@@ -29,11 +40,414 @@ pub fn multistart(robot: &Robot, target: &Frame, starts: usize, seed: u64) -> Ve
     out
 }
 
+/// Every solution is wrapped, reproduces the pose (checked independently with FK) and is
+/// distinct from the others.
+fn check_solutions(robot: &Robot, target: &Frame, sols: &[[f64; 6]]) {
+    for (i, s) in sols.iter().enumerate() {
+        assert!(s.iter().all(|x| *x > -std::f64::consts::PI && *x <= std::f64::consts::PI), "{s:?}");
+        let (dp, dr) = kinematics::fk(robot, s).distance(target);
+        assert!(dp <= TOL_RESIDUAL && dr <= TOL_RESIDUAL, "{}: residual {dp:e} m {dr:e} rad", robot.name);
+        for t in &sols[..i] {
+            assert!(torus_distance(s, t) >= TOL_DISTINCT, "{}: duplicate {s:?}", robot.name);
+        }
+    }
+}
+
+/// Round trips: for `n` seeded configurations inside the limits, IK of FK(q) contains q.
+/// Returns the solution-count histogram.
+fn roundtrip(name: &str, n: usize, seed: u64) -> [usize; 17] {
+    let r = bundled(name).unwrap();
+    let solver = General6r::new(&r).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut hist = [0usize; 17];
+    let mut missed = Vec::new();
+    for _ in 0..n {
+        let q = random_q(&r, &mut rng);
+        let t = kinematics::fk(&r, &q);
+        let sols = solver.solve(&t, &IkSettings::default());
+        check_solutions(&r, &t, &sols);
+        if !sols.iter().any(|s| torus_distance(s, &q) < TOL_RECOVER) {
+            missed.push(q);
+        }
+        hist[sols.len().min(16)] += 1;
+    }
+    if !missed.is_empty() {
+        for q in missed.iter().take(20) {
+            let t = kinematics::fk(&r, q);
+            let tt = solver.dh.base.inverse().mul(&t).mul(&solver.dh.tool.inverse());
+            let pen = solver.forms[0].pencil(&tt);
+            eprintln!("{name}: missed {q:?}, regularity {:.1e}, {} solutions", pen.regularity(), solver.solve(&t, &IkSettings::default()).len());
+        }
+    }
+    assert!(missed.is_empty(), "{name}: {} of {n} configurations not recovered, e.g. {:?}", missed.len(), missed[0]);
+    hist
+}
+
+/// 1,000 seeded configurations per robot (seed 1000): IK of FK(q) contains q (1e-8), every
+/// solution reproduces the pose (1e-10), no duplicates (1e-6).
+#[test]
+fn roundtrip_1000() {
+    for name in ROBOTS {
+        roundtrip(name, 1000, 1000);
+    }
+}
+
+/// The 10,000 version (seed 10000); run with `cargo test --release -- --ignored roundtrip_10000`.
 #[test]
 #[ignore]
-fn explore_choices() {
+fn roundtrip_10000() {
+    for name in ROBOTS {
+        let h = roundtrip(name, 10_000, 10_000);
+        println!("{name}: 10000 round trips ok, solution counts {h:?}");
+    }
+}
+
+/// Reference solutions found by the solver / total, over `poses` seeded poses.
+fn completeness(name: &str, poses: usize, starts: usize, seed: u64) -> (usize, usize) {
+    let r = bundled(name).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let (mut found, mut total) = (0, 0);
+    for k in 0..poses {
+        let q = random_q(&r, &mut rng);
+        let t = kinematics::fk(&r, &q);
+        let sols = solve_general_6r(&r, &t, &IkSettings::default());
+        check_solutions(&r, &t, &sols);
+        let reference = multistart(&r, &t, starts, seed + k as u64);
+        total += reference.len();
+        for x in &reference {
+            if sols.iter().any(|s| torus_distance(s, x) < TOL_DISTINCT) {
+                found += 1;
+            } else {
+                eprintln!("{name} pose {k}: reference solution {x:?} missed");
+            }
+        }
+    }
+    (found, total)
+}
+
+/// Completeness against an independent multi-start Newton (500 starts per pose, seed 77): on 20
+/// poses per robot the solver finds every reference solution.
+#[test]
+fn completeness_vs_multistart_20() {
+    for name in ROBOTS {
+        let (found, total) = completeness(name, 20, 500, 77);
+        assert_eq!(found, total, "{name}: found {found} of {total} reference solutions");
+    }
+}
+
+/// The 200-pose version (seed 7700, 500 starts).
+#[test]
+#[ignore]
+fn completeness_vs_multistart_200() {
+    for name in ROBOTS {
+        let (found, total) = completeness(name, 200, 500, 7700);
+        println!("{name}: found {found} / {total} reference solutions on 200 poses");
+        assert_eq!(found, total);
+    }
+}
+
+/// CRX-10iA/L poses with exactly 4, 8, 12 and 16 solutions (found with seed 2024 among random
+/// configurations; the multi-start reference with 2000 starts agrees on each count).
+/// `(count, xyz (m), rpy (rad))`, `R = Rz(yaw) Ry(pitch) Rx(roll)`.
+pub const CRX_FIXTURES: [(usize, [f64; 3], [f64; 3]); 4] = [
+    (
+        4,
+        [3.17638619188377436e-1, -6.61809770766110805e-1, 1.30166541464180852e0],
+        [-9.73820956611923250e-1, 8.62301639784957774e-1, 9.75748670710457344e-1],
+    ),
+    (
+        8,
+        [8.22766960065881570e-2, -2.56849399023844516e-1, -1.05352525348593873e0],
+        [-1.71966378984149765e-1, -9.32462246724683363e-1, 7.54433147740575238e-1],
+    ),
+    (
+        12,
+        [2.17120220157457355e-1, 4.26422849772326362e-1, -3.73901407127864738e-1],
+        [1.85807374532325098e-1, 4.32515686254475895e-1, 1.18250217059051121e0],
+    ),
+    (
+        16,
+        [-1.85812241727895372e-1, 2.64677731065457583e-2, 9.46836303318423278e-1],
+        [1.06486104333144316e0, 1.33634653237519663e0, 9.53537465036641552e-2],
+    ),
+];
+
+/// The fixtures have exactly 4, 8, 12, 16 distinct solutions, with both root methods, and a
+/// 1000-start multi-start Newton (seed 3) finds no other.
+#[test]
+fn crx_fixture_counts() {
+    let r = bundled("crx10ial").unwrap();
+    let mut solver = General6r::new(&r).unwrap();
+    for (count, xyz, rpy) in CRX_FIXTURES {
+        let t = Frame::from_xyz_rpy(xyz, rpy);
+        for method in [RootMethod::Eig, RootMethod::Qz] {
+            solver.set_method(method);
+            let sols = solver.solve(&t, &IkSettings::default());
+            check_solutions(&r, &t, &sols);
+            assert_eq!(sols.len(), count, "{method:?}");
+        }
+        let reference = multistart(&r, &t, 1000, 3);
+        let sols = solve_general_6r(&r, &t, &IkSettings::default());
+        for x in &reference {
+            assert!(sols.iter().any(|s| torus_distance(s, x) < TOL_DISTINCT), "fixture {count}: missed {x:?}");
+        }
+    }
+}
+
+/// The UR10 and the Jaco j2s6 reach 8 solutions (and never more) on 200 seeded poses (seed 8).
+#[test]
+fn ur10_and_j2s6_reach_8() {
+    for name in ["ur10", "jaco2s6"] {
+        let r = bundled(name).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(8);
+        let mut max = 0;
+        for _ in 0..200 {
+            let t = kinematics::fk(&r, &random_q(&r, &mut rng));
+            max = max.max(solve_general_6r(&r, &t, &IkSettings::default()).len());
+        }
+        assert_eq!(max, 8, "{name}");
+    }
+}
+
+/// The faer QZ of the 24 x 24 pencil and the deflated standard eigenproblem give the same
+/// solution sets (30 seeded poses per robot, seed 31).
+#[test]
+fn qz_and_eig_agree() {
+    for name in ROBOTS {
+        let r = bundled(name).unwrap();
+        let eig = General6r::new(&r).unwrap();
+        let mut qz = eig.clone();
+        qz.set_method(RootMethod::Qz);
+        let mut rng = ChaCha8Rng::seed_from_u64(31);
+        for _ in 0..30 {
+            let t = kinematics::fk(&r, &random_q(&r, &mut rng));
+            let a = eig.solve(&t, &IkSettings::default());
+            let b = qz.solve(&t, &IkSettings::default());
+            assert_eq!(a.len(), b.len(), "{name}");
+            for x in &a {
+                assert!(b.iter().any(|y| torus_distance(x, y) < TOL_DISTINCT), "{name}");
+            }
+        }
+    }
+}
+
+/// A configuration on `det J = 0`: bisection of `det J` along a seeded random segment.
+fn singular_config(robot: &Robot, rng: &mut ChaCha8Rng) -> Option<[f64; 6]> {
+    let q0 = random_q(robot, rng);
+    let d: [f64; 6] = std::array::from_fn(|_| rng.random_range(-1.0..1.0));
+    let at = |s: f64| -> [f64; 6] { std::array::from_fn(|i| q0[i] + s * d[i]) };
+    let f = |s: f64| kinematics::det_j(robot, &at(s));
+    let mut prev = (0.0, f(0.0));
+    for k in 1..=40 {
+        let s = k as f64 * 0.05;
+        let v = f(s);
+        if (v < 0.0) != (prev.1 < 0.0) {
+            let (mut a, mut b, fa) = (prev.0, s, prev.1);
+            for _ in 0..100 {
+                let m = 0.5 * (a + b);
+                if (f(m) < 0.0) == (fa < 0.0) {
+                    a = m;
+                } else {
+                    b = m;
+                }
+            }
+            return Some(at(0.5 * (a + b)));
+        }
+        prev = (s, v);
+    }
+    None
+}
+
+/// Poses near singularities, generated by moving along `det J = 0` (bisection on random
+/// segments, seed 41) and stepping `1e-3` and `1e-5` rad off it in a random direction: the
+/// solver contains the generating configuration and every solution of a 500-start multi-start
+/// Newton. For the non-spherical-wrist robots (CRX, j2n6) the exactly singular pose is tested
+/// too, where two solutions merge: there a reference solution counts as found within `1e-3`
+/// rad (a double root is only determined to about the square root of the residual, and the
+/// reference itself stops anywhere within that).
+#[test]
+fn near_singular_poses_lose_nothing() {
+    for name in ROBOTS {
+        let r = bundled(name).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(41);
+        let mut tested = 0;
+        while tested < 8 {
+            let Some(qs) = singular_config(&r, &mut rng) else {
+                continue;
+            };
+            tested += 1;
+            let u: [f64; 6] = std::array::from_fn(|_| rng.random_range(-1.0..1.0));
+            let mut cases: Vec<([f64; 6], f64)> = [1e-3, 1e-5]
+                .iter()
+                .map(|e| (std::array::from_fn(|i| qs[i] + e * u[i]), TOL_DISTINCT))
+                .collect();
+            if name == "crx10ial" || name == "jaco2n6" {
+                cases.push((qs, 1e-3));
+            }
+            for (q, tol) in cases {
+                let t = kinematics::fk(&r, &q);
+                let sols = solve_general_6r(&r, &t, &IkSettings::default());
+                check_solutions(&r, &t, &sols);
+                assert!(sols.iter().any(|s| torus_distance(s, &q) < tol.max(TOL_RECOVER)), "{name}: {q:?} lost");
+                for x in multistart(&r, &t, 500, 5) {
+                    assert!(sols.iter().any(|s| torus_distance(s, &x) < tol), "{name}: reference {x:?} missed at {q:?}");
+                }
+            }
+        }
+    }
+}
+
+/// A far-away pose has no solution; a robot that is not 6R gives none either.
+#[test]
+fn unreachable_and_non_6r() {
+    let r = bundled("crx10ial").unwrap();
+    let far = Frame::translation(5.0, 0.0, 0.0);
+    assert!(solve_general_6r(&r, &far, &IkSettings::default()).is_empty());
+    let r3 = bundled("orth3r").unwrap();
+    assert!(solve_general_6r(&r3, &Frame::identity(), &IkSettings::default()).is_empty());
+}
+
+/// A robot described differently (random base and tool, rotated `pre` frames, flipped joint
+/// signs: what URDF or modified DH produce) gives the same solutions as the DH description.
+#[test]
+fn general_chain_description() {
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    let mut r = bundled("crx10ial").unwrap();
+    r.base = Frame::from_xyz_rpy([0.3, -0.2, 0.5], [0.4, -1.1, 2.0]);
+    r.tool = Frame::from_xyz_rpy([0.01, 0.02, 0.1], [0.2, 0.3, -0.4]);
+    for j in r.joints.iter_mut() {
+        let s: f64 = rng.random_range(-3.0..3.0);
+        j.pre = j.pre.mul(&Frame::rot_z(s));
+        j.offset -= s;
+    }
+    r.joints[2].sign = -1.0;
+    for (count, xyz, rpy) in CRX_FIXTURES {
+        let t = Frame::from_xyz_rpy(xyz, rpy);
+        let sols = solve_general_6r(&r, &t, &IkSettings::default());
+        check_solutions(&r, &t, &sols);
+        let reference = multistart(&r, &t, 500, 9);
+        assert!(reference.len() <= sols.len(), "{count}: {} vs {}", reference.len(), sols.len());
+        for x in &reference {
+            assert!(sols.iter().any(|s| torus_distance(s, x) < TOL_DISTINCT));
+        }
+    }
+}
+
+/// A generic 6R robot (seeded random DH table, no special geometry): round trips and
+/// completeness on 20 poses.
+#[test]
+fn generic_random_robot() {
+    let mut r = bundled("crx10ial").unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    for j in r.joints.iter_mut() {
+        let a: f64 = rng.random_range(0.05..0.5);
+        let d: f64 = rng.random_range(-0.3..0.3);
+        let al: f64 = rng.random_range(-3.0..3.0);
+        j.pre = Frame::translation(a, 0.0, d).mul(&Frame::rot_x(al));
+    }
+    let solver = General6r::new(&r).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(22);
+    let mut max = 0;
+    for k in 0..60 {
+        let q = random_q(&r, &mut rng);
+        let t = kinematics::fk(&r, &q);
+        let sols = solver.solve(&t, &IkSettings::default());
+        check_solutions(&r, &t, &sols);
+        max = max.max(sols.len());
+        assert!(sols.iter().any(|s| torus_distance(s, &q) < TOL_RECOVER));
+        if k < 20 {
+            for x in multistart(&r, &t, 500, k) {
+                assert!(sols.iter().any(|s| torus_distance(s, &x) < TOL_DISTINCT));
+            }
+        }
+    }
+    assert!(max >= 4 && max <= 16);
+}
+
+/// The formulation chosen for each bundled robot (documents the calibration result).
+#[test]
+fn chosen_formulations() {
+    for (name, reversed) in [("crx10ial", false), ("ur10", false), ("jaco2n6", false), ("jaco2s6", true)] {
+        let r = bundled(name).unwrap();
+        let s = General6r::new(&r).unwrap();
+        assert_eq!(s.choices(), vec![Choice { reversed, start: 5, mult_t5: false }], "{name}");
+    }
+}
+
+/// CRX solution-count histogram over 10,000 random poses (FK of random q inside the limits,
+/// seed 4242).
+#[test]
+#[ignore]
+fn crx_histogram_10000() {
+    let r = bundled("crx10ial").unwrap();
+    let solver = General6r::new(&r).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(4242);
+    let mut hist = [0usize; 17];
+    for _ in 0..10_000 {
+        let t = kinematics::fk(&r, &random_q(&r, &mut rng));
+        hist[solver.solve(&t, &IkSettings::default()).len().min(16)] += 1;
+    }
+    for (k, n) in hist.iter().enumerate() {
+        if *n > 0 {
+            println!("{k:2} solutions: {n}");
+        }
+    }
+}
+
+/// Minimum over `rounds` of the mean wall time (us) of `f` over `items`: on a loaded machine
+/// the minimum approximates the uncontended time.
+pub fn min_time<T>(items: &[T], rounds: usize, mut f: impl FnMut(&T)) -> f64 {
+    let mut best = f64::INFINITY;
+    for _ in 0..rounds {
+        let t0 = std::time::Instant::now();
+        for x in items {
+            f(x);
+        }
+        best = best.min(t0.elapsed().as_secs_f64() / items.len() as f64 * 1e6);
+    }
+    best
+}
+
+/// Timing per pose (min over 200 rounds of 50 poses, and mean over 1,000 poses); run with
+/// `cargo test --release --lib timing_per_pose -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn timing_per_pose() {
+    for name in ROBOTS {
+        let r = bundled(name).unwrap();
+        let s = General6r::new(&r).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let poses: Vec<Frame> = (0..1000).map(|_| kinematics::fk(&r, &random_q(&r, &mut rng))).collect();
+        let set = IkSettings::default();
+        let t_min = min_time(&poses[..50], 200, |t| {
+            std::hint::black_box(solve_general_6r(&r, t, &set));
+        });
+        let t0 = std::time::Instant::now();
+        for t in &poses {
+            std::hint::black_box(solve_general_6r(&r, t, &set));
+        }
+        let t_mean = t0.elapsed().as_secs_f64() / poses.len() as f64 * 1e6;
+        let t_cand = min_time(&poses[..50], 200, |t| {
+            std::hint::black_box(s.candidates(t));
+        });
+        let mut qz = s.clone();
+        qz.set_method(RootMethod::Qz);
+        let t_qz = min_time(&poses[..10], 5, |t| {
+            std::hint::black_box(qz.solve(t, &set));
+        });
+        println!(
+            "{name}: solve_general_6r min {t_min:.1} us, mean {t_mean:.1} us (elimination + roots {t_cand:.1} us); with faer QZ {t_qz:.1} us"
+        );
+    }
+}
+
+/// Survey of all 24 formulations on 4 poses per robot (diagnostic): which recover the pose
+/// and all multi-start solutions.
+#[test]
+#[ignore]
+fn formulation_survey() {
     let mut rng = ChaCha8Rng::seed_from_u64(1);
-    for name in ["crx10ial", "ur10", "jaco2n6", "jaco2s6"] {
+    for name in ROBOTS {
         let r = bundled(name).unwrap();
         let poses: Vec<([f64; 6], Frame)> = (0..4)
             .map(|_| {
@@ -42,266 +456,134 @@ fn explore_choices() {
             })
             .collect();
         let refs: Vec<usize> = poses.iter().map(|(_, t)| multistart(&r, t, 300, 5).len()).collect();
-        println!(
-            "{name}: dh a={:?} alpha={:?} d={:?}; reference counts {refs:?}",
-            r_dh(&r).a,
-            r_dh(&r).alpha,
-            r_dh(&r).d
-        );
-        for reversed in [false, true] {
-            for start in 0..6 {
-                for mult_t5 in [false, true] {
-                    let ch = Choice { reversed, start, mult_t5 };
-                    let s = General6r::with_choices(&r, &[ch], RootMethod::Eig).unwrap();
-                    let mut line = format!(
-                        "  rev={reversed:5} start={start} t5={mult_t5:5} pre={:5}:",
-                        s.forms[0].lhs_precomputed()
-                    );
-                    for (q, t) in &poses {
-                        let tt = s.dh.base.inverse().mul(t).mul(&s.dh.tool.inverse());
-                        let pen = s.forms[0].pencil(&tt);
-                        let mut roots = Vec::new();
-                        pen.roots_qz(1e-6, &mut roots);
-                        struct Info { p_rank_ratio: f64, pencil_ratio: f64, n_real: usize }
-                        let info = Info { p_rank_ratio: pen.p_rank_ratio, pencil_ratio: pen.regularity(), n_real: roots.len() };
-                        let sols = s.solve(t, &IkSettings::default());
-                        let has = sols.iter().any(|x| torus_distance(x, q) < 1e-8);
-                        line += &format!(
-                            " [rk {:.0e} pr {:.0e} re {} sol {} {}]",
-                            info.p_rank_ratio,
-                            info.pencil_ratio,
-                            info.n_real,
-                            sols.len(),
-                            if has { "ok" } else { "MISS" }
-                        );
-                    }
-                    println!("{line}");
-                }
+        println!("{name}: reference counts {refs:?}");
+        for ch in all_choices() {
+            let s = General6r::with_choices(&r, &[ch], RootMethod::Eig).unwrap();
+            let mut line = format!("  {ch:?}:");
+            for (q, t) in &poses {
+                let tt = s.dh.base.inverse().mul(t).mul(&s.dh.tool.inverse());
+                let pen = s.forms[0].pencil(&tt);
+                let sols = s.solve(t, &IkSettings::default());
+                let has = sols.iter().any(|x| torus_distance(x, q) < TOL_RECOVER);
+                line += &format!(
+                    " [P rank {:.0e}, regular {:.0e}, {} sols {}]",
+                    pen.p_rank_ratio,
+                    pen.regularity(),
+                    sols.len(),
+                    if has { "ok" } else { "MISS" }
+                );
             }
+            println!("{line}");
         }
     }
 }
 
-fn r_dh(r: &Robot) -> DhChain {
-    DhChain::from_robot(r).unwrap()
-}
-
-/// Round trip statistics of the chosen formulation, both root methods (diagnostic).
 #[test]
 #[ignore]
-fn roundtrip_stats() {
-    let n: usize = std::env::var("G6R_N").ok().and_then(|s| s.parse().ok()).unwrap_or(300);
-    for name in ["crx10ial", "ur10", "jaco2n6", "jaco2s6"] {
-        let r = bundled(name).unwrap();
-        let t0 = std::time::Instant::now();
-        let mut s = General6r::new(&r).unwrap();
-        println!("{name}: calibration {:.1} ms, choices {:?}, eig dim {}", t0.elapsed().as_secs_f64() * 1e3, s.choices(), s.forms[0].eig_dim());
-        for method in [RootMethod::Eig, RootMethod::Qz] {
-            s.set_method(method);
-            let mut rng = ChaCha8Rng::seed_from_u64(99);
-            let mut miss = 0;
-            let mut hist = [0usize; 17];
-            let mut ncand = 0;
-            let t0 = std::time::Instant::now();
-            for _ in 0..n {
-                let q = random_q(&r, &mut rng);
-                let t = kinematics::fk(&r, &q);
-                ncand += s.candidates(&t).len();
-                let sols = s.solve(&t, &IkSettings::default());
-                if !sols.iter().any(|x| torus_distance(x, &q) < 1e-8) {
-                    miss += 1;
-                }
-                hist[sols.len().min(16)] += 1;
-            }
-            let dt = t0.elapsed().as_secs_f64() / n as f64;
-            println!(
-                "  {method:?}: miss {miss}/{n}, {:.1} us/pose (incl. candidates twice), {:.1} candidates/pose, hist {hist:?}",
-                dt * 1e6,
-                ncand as f64 / n as f64
-            );
-        }
-    }
-}
-
-/// Timing of the phases (diagnostic; run in release for meaningful numbers).
-#[test]
-#[ignore]
-fn timing_phases() {
+fn debug_case() {
     let r = bundled("crx10ial").unwrap();
-    let reps = 20;
+    let q = [2.729229717646401, 1.3840549689080932, 3.007616515007949, -2.40382406222673, 0.009757415824258597, 0.5330851347090713];
+    let t = kinematics::fk(&r, &q);
     let s = General6r::new(&r).unwrap();
-    let mut rng = ChaCha8Rng::seed_from_u64(3);
-    let n = 500 * reps;
-    let poses: Vec<Frame> = (0..n / reps).map(|_| kinematics::fk(&r, &random_q(&r, &mut rng))).collect();
-    let per = |t0: f64| (thread_cpu_seconds() - t0) / n as f64 * 1e6;
-    let t0 = thread_cpu_seconds();
-    for t in poses.iter().cycle().take(n) {
-        std::hint::black_box(General6r::new(&r).unwrap());
-        std::hint::black_box(t);
-    }
-    let t_new = per(t0);
+    let sols = s.solve(&t, &IkSettings::default());
+    println!("{} solutions; multistart {}", sols.len(), multistart(&r, &t, 2000, 1).len());
     let f = &s.forms[0];
-    let tts: Vec<Frame> = poses.iter().map(|t| s.dh.base.inverse().mul(t).mul(&s.dh.tool.inverse())).collect();
-    let t0 = thread_cpu_seconds();
-    for tt in tts.iter().cycle().take(n) {
-        std::hint::black_box(f.pencil(tt));
+    let j = f.roles[2].joint;
+    println!("true psi3 {:.9}", wrap_to_pi(f.roles[2].sign * (q[j] + s.dh.offset[j]) - f.delta[0]));
+    let tt = s.dh.base.inverse().mul(&t).mul(&s.dh.tool.inverse());
+    let pen = f.pencil(&tt);
+    for psi in [0.1, 1.0, 2.0, -2.5] {
+        let mut v: Vec<f64> = pen.at_angle(psi).singular_values().iter().cloned().collect();
+        v.sort_by(f64::total_cmp);
+        println!("generic psi {psi}: sv {:?}", &v[..4]);
     }
-    let t_pencil = per(t0);
-    let pens: Vec<_> = tts.iter().map(|tt| f.pencil(tt)).collect();
-    let t0 = thread_cpu_seconds();
-    let mut nr = 0;
-    for p in pens.iter().cycle().take(n) {
+    {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let t2 = kinematics::fk(&r, &random_q(&r, &mut rng));
+        let p2 = f.pencil(&s.dh.base.inverse().mul(&t2).mul(&s.dh.tool.inverse()));
+        let mut v: Vec<f64> = p2.at_angle(1.0).singular_values().iter().cloned().collect();
+        v.sort_by(f64::total_cmp);
+        println!("other pose psi 1: sv {:?}, P rank {:.1e}; this pose P rank {:.1e}", &v[..4], p2.p_rank_ratio, pen.p_rank_ratio);
+    }
+    for method in 0..2 {
         let mut roots = Vec::new();
-        p.roots_eig(1e-4, &mut roots);
-        nr += roots.len();
+        if method == 0 { pen.roots_eig(1e-4, &mut roots); } else { pen.roots_qz(1e-4, &mut roots); }
+        let n = roots.len();
+        for (c, k) in super::clusters(&roots[..n], 1e-2) {
+            println!("cluster {c:.6} size {k}");
+            pen.cluster_roots(c, k, &mut roots);
+            let sv = pen.at_angle(c).singular_values();
+            let mut v: Vec<f64> = sv.iter().cloned().collect();
+            v.sort_by(f64::total_cmp);
+            println!("   sv {:?}", &v[..4]);
+        }
+        for rt in &roots {
+            let th = pen.back_substitute(rt);
+            let qc: [f64; 6] = std::array::from_fn(|i| wrap_to_pi(th[i] - s.dh.offset[i]));
+            println!("m{method} psi3 {:.9} real {} r0 {:.2e} dist to q {:.2e}", wrap_to_pi(rt.psi3), rt.real, polish::residual(&r, &qc, &t), torus_distance(&qc, &q));
+        }
     }
-    let t_eig = per(t0);
-    let t0 = thread_cpu_seconds();
-    for p in pens.iter().cycle().take(n) {
-        let mut roots = Vec::new();
-        p.roots_qz(1e-4, &mut roots);
+    for x in multistart(&r, &t, 2000, 1) {
+        let jm = kinematics::jacobian(&r, &x);
+        println!("ref psi3 {:.9} q {x:.5?} smin {:.2e}", wrap_to_pi(f.roles[2].sign * (x[j] + s.dh.offset[j]) - f.delta[0]), jm.svd(false, false).singular_values.min());
     }
-    let t_qz = per(t0);
-    let t0 = thread_cpu_seconds();
-    let mut nc = 0;
-    for t in poses.iter().cycle().take(n) {
-        nc += s.candidates(t).len();
-    }
-    let t_cand = per(t0);
-    let t0 = thread_cpu_seconds();
-    let mut ns = 0;
-    for t in poses.iter().cycle().take(n) {
-        ns += s.solve(t, &IkSettings::default()).len();
-    }
-    let t_solve = per(t0);
-    let t0 = thread_cpu_seconds();
-    for t in poses.iter().cycle().take(n) {
-        std::hint::black_box(solve_general_6r(&r, t, &IkSettings::default()));
-    }
-    let t_api = per(t0);
-    println!(
-        "crx per pose (us): new {t_new:.1}, pencil {t_pencil:.1}, roots_eig {t_eig:.1} ({:.1} roots), roots_qz {t_qz:.1}, \
-         candidates {t_cand:.1} ({:.1}), solve {t_solve:.1} ({:.2} solutions), solve_general_6r {t_api:.1}",
-        nr as f64 / n as f64,
-        nc as f64 / n as f64,
-        ns as f64 / n as f64
-    );
 }
 
 #[test]
 #[ignore]
-fn timing_linalg() {
-    let mut rng = ChaCha8Rng::seed_from_u64(3);
-    let n = 24;
-    let m = nalgebra::SMatrix::<f64, 24, 24>::from_fn(|_, _| rng.random_range(-1.0..1.0));
-    let t0 = std::time::Instant::now();
-    let mut acc = 0.0;
-    for _ in 0..200 {
-        let ev = m.complex_eigenvalues();
-        acc += ev[0].re;
-    }
-    println!("nalgebra complex_eigenvalues 24: {:.1} us ({acc})", t0.elapsed().as_secs_f64() / 200.0 * 1e6);
-    let mf = faer::Mat::<f64>::from_fn(n, n, |i, j| m[(i, j)]);
-    let t0 = std::time::Instant::now();
-    for _ in 0..200 {
-        let ev = mf.eigenvalues().unwrap();
-        acc += ev[0].re;
-    }
-    println!("faer eigenvalues 24: {:.1} us ({acc})", t0.elapsed().as_secs_f64() / 200.0 * 1e6);
-    let m12 = nalgebra::SMatrix::<f64, 12, 12>::from_fn(|_, _| rng.random_range(-1.0..1.0));
-    let t0 = std::time::Instant::now();
-    for k in 0..2000 {
-        let mut mm = m12;
-        mm[(0, 0)] += k as f64 * 1e-6;
-        acc += mm.lu().determinant();
-    }
-    println!("nalgebra lu det 12: {:.3} us ({acc})", t0.elapsed().as_secs_f64() / 2000.0 * 1e6);
-    let m16 = nalgebra::SMatrix::<f64, 16, 16>::from_fn(|_, _| rng.random_range(-1.0..1.0));
-    let t0 = std::time::Instant::now();
-    for _ in 0..200 {
-        let ev = m16.complex_eigenvalues();
-        acc += ev[0].re;
-    }
-    println!("nalgebra complex_eigenvalues 16: {:.1} us ({acc})", t0.elapsed().as_secs_f64() / 200.0 * 1e6);
-}
-
-
-/// CPU time (s) consumed by the calling thread (Linux /proc, 10 ms ticks): timings that do not
-/// count time the thread waited for a core on a loaded machine.
-pub fn thread_cpu_seconds() -> f64 {
-    let st = std::fs::read_to_string("/proc/thread-self/stat").unwrap_or_default();
-    let rest = st.rsplit(')').next().unwrap_or("");
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    // fields after the command: state(0) ... utime(11) stime(12)
-    let ut: f64 = f.get(11).and_then(|x| x.parse().ok()).unwrap_or(0.0);
-    let stt: f64 = f.get(12).and_then(|x| x.parse().ok()).unwrap_or(0.0);
-    (ut + stt) / 100.0
-}
-
-#[test]
-#[ignore]
-fn timing_eig_parts() {
-    let mut rng = ChaCha8Rng::seed_from_u64(3);
-    let n = 20000;
-    let mut a0 = [[0.0f64; 24]; 24];
-    for i in 0..12 {
-        a0[i][12 + i] = 1.0;
-        for j in 0..24 {
-            a0[12 + i][j] = rng.random_range(-1.0..1.0);
-        }
-    }
-    let t0 = thread_cpu_seconds();
-    let mut acc = 0.0;
-    for _ in 0..n {
-        let mut a = a0;
-        let (wr, _) = super::eig::eigenvalues(&mut a, 24).unwrap();
-        acc += wr[0];
-    }
-    println!("hqr 24: {:.2} us ({acc})", (thread_cpu_seconds() - t0) / n as f64 * 1e6);
-    let mut a1 = [[0.0f64; 16]; 16];
-    for (i, row) in a1.iter_mut().enumerate() {
-        for (j, v) in row.iter_mut().enumerate() {
-            *v = a0[12 + (i % 12)][j];
-        }
-    }
-    let t0 = thread_cpu_seconds();
-    for _ in 0..n {
-        let mut a = a1;
-        let (wr, _) = super::eig::eigenvalues(&mut a, 16).unwrap();
-        acc += wr[0];
-    }
-    println!("hqr 16: {:.2} us ({acc})", (thread_cpu_seconds() - t0) / n as f64 * 1e6);
-    let m12 = nalgebra::SMatrix::<f64, 12, 12>::from_fn(|_, _| rng.random_range(-1.0..1.0));
-    let t0 = thread_cpu_seconds();
-    for k in 0..n {
-        let mut mm = m12;
-        mm[(0, 0)] += k as f64 * 1e-9;
-        let lu = mm.lu();
-        acc += lu.solve(&nalgebra::SVector::<f64, 12>::repeat(1.0)).unwrap()[0];
-    }
-    println!("lu12 + solve: {:.3} us ({acc})", (thread_cpu_seconds() - t0) / n as f64 * 1e6);
-    let t0 = thread_cpu_seconds();
-    for k in 0..n {
-        let mut mm = m12;
-        mm[(0, 0)] += k as f64 * 1e-9;
-        let lu = mm.lu();
-        acc += lu.solve(&m12).unwrap()[0];
-    }
-    println!("lu12 + solve 12 rhs: {:.3} us ({acc})", (thread_cpu_seconds() - t0) / n as f64 * 1e6);
+fn regularity_distribution() {
     let r = bundled("crx10ial").unwrap();
-    let q = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6];
-    let t0 = thread_cpu_seconds();
-    for k in 0..n {
-        let mut qq = q;
-        qq[0] += k as f64 * 1e-9;
-        acc += kinematics::jacobian(&r, &qq)[(0, 0)];
+    let solver = General6r::new(&r).unwrap();
+    let mut hist = [0usize; 14];
+    let mut hist_reg = [0usize; 14];
+    let mut rng = ChaCha8Rng::seed_from_u64(10_000);
+    for _ in 0..10_000 {
+        let q = random_q(&r, &mut rng);
+        let t = kinematics::fk(&r, &q);
+        let tt = solver.dh.base.inverse().mul(&t).mul(&solver.dh.tool.inverse());
+        let pen = solver.forms[0].pencil(&tt);
+        let mut roots = Vec::new();
+        let pr = pen.roots_eig(1e-4, &mut roots).unwrap_or(0.0);
+        let b = ((-pr.max(1e-13).log10()).floor() as usize).min(13);
+        hist[b] += 1;
+        let rg = pen.regularity();
+        hist_reg[((-rg.max(1e-13).log10()).floor() as usize).min(13)] += 1;
+        let sols = solver.solve(&t, &IkSettings::default());
+        if !sols.iter().any(|s| torus_distance(s, &q) < TOL_RECOVER) {
+            println!("miss: pivot ratio {pr:.1e}, regularity {rg:.1e}, q {q:?}");
+        }
     }
-    println!("fk+jacobian: {:.3} us ({acc})", (thread_cpu_seconds() - t0) / n as f64 * 1e6);
-    let t0 = thread_cpu_seconds();
-    for k in 0..n {
-        let mut qq = q;
-        qq[0] += k as f64 * 1e-9;
-        acc += kinematics::jacobian(&r, &qq).svd(false, true).singular_values[0];
+    println!("pivot ratio decades 1e0..1e-13: {hist:?}");
+    println!("regularity decades 1e0..1e-13: {hist_reg:?}");
+}
+
+#[test]
+#[ignore]
+fn debug_near_double() {
+    let r = bundled("crx10ial").unwrap();
+    let q = [-1.2242075934523073, 1.180037626551741, 1.99499366173587, -1.8453555522606464, -0.11312190679720192, 0.10042297171805642];
+    let x = [-1.2242160035177632, 1.18003413836737, 1.9949814884731687, -1.8454214865815093, -0.11312981416698253, 0.10048317088322092];
+    let t = kinematics::fk(&r, &q);
+    println!("residual of x {:.2e}, dist {:.2e}", polish::residual(&r, &x, &t), torus_distance(&q, &x));
+    let s = General6r::new(&r).unwrap();
+    let sols = s.solve(&t, &IkSettings::default());
+    for so in &sols {
+        println!("sol dist to q {:.2e} to x {:.2e}", torus_distance(so, &q), torus_distance(so, &x));
     }
-    println!("fk+jacobian+svd6: {:.3} us ({acc})", (thread_cpu_seconds() - t0) / n as f64 * 1e6);
+    let jm = kinematics::jacobian(&r, &q);
+    let sv = jm.svd(false, false).singular_values;
+    println!("sv at q {sv:?}");
+    let v = polish::near_singular_direction(&r, &q, 1e-3);
+    println!("direction {v:?}");
+    let dx: Vec<f64> = (0..6).map(|i| x[i] - q[i]).collect();
+    println!("x - q {dx:?}");
+    if let Some(v) = v {
+        for eps in [3e-5, 6e-5, 1e-4, 1e-3, 1e-2] {
+            for sgn in [1.0, -1.0] {
+                let mut qs: [f64; 6] = std::array::from_fn(|j| q[j] + sgn * eps * v[j]);
+                let rr = polish::polish(&r, &mut qs, &t, 1e-10, 30, 0.2);
+                println!("eps {eps} sgn {sgn}: residual {rr:.2e} dist q {:.2e} dist x {:.2e}", torus_distance(&qs, &q), torus_distance(&qs, &x));
+            }
+        }
+    }
 }

@@ -1,0 +1,167 @@
+//! Experiment files: a named list of jobs, each one `cuspidal` command line.
+//!
+//! ```toml
+//! name = "paper"                      # results go to results/<name>/
+//! description = "free text"
+//!
+//! [vars]                              # optional text substitutions, used as {name} in commands
+//! za = "1.2,0.3,0.5"
+//!
+//! [[jobs]]
+//! name = "fig1a_orth3r_aspects"       # unique; the job's output directory results/<name>/<job>/
+//! command = "aspects orth3r --domain torus --png {out}/aspects.png"
+//! ```
+//!
+//! `{out}` is the job's output directory. Every command is parsed (by the CLI) before any job
+//! runs, so a malformed file fails with nothing written.
+
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use thiserror::Error;
+
+/// Errors of experiment files.
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum ExperimentError {
+    /// Unreadable file.
+    #[error("{file}: cannot read: {source}")]
+    Io {
+        /// File.
+        file: String,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// Not valid TOML or not the schema (missing or unknown keys).
+    #[error("{file}: {message}")]
+    Parse {
+        /// File.
+        file: String,
+        /// Parser message naming the key.
+        message: String,
+    },
+    /// An invalid value.
+    #[error("{file}: field `{field}`: {reason}")]
+    Invalid {
+        /// File.
+        file: String,
+        /// Field, e.g. `jobs[3].command`.
+        field: String,
+        /// Reason.
+        reason: String,
+    },
+}
+
+/// One job.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Job {
+    /// Unique job name (letters, digits, `_`, `-`, `.`).
+    pub name: String,
+    /// The `cuspidal` command line, without the program name; `{out}` and `{vars}` expand.
+    pub command: String,
+}
+
+/// An experiment file.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ExperimentConfig {
+    /// Experiment name: results go to `results/<name>/`.
+    pub name: String,
+    /// Free text.
+    #[serde(default)]
+    pub description: String,
+    /// Text substitutions `{key}` in commands.
+    #[serde(default)]
+    pub vars: BTreeMap<String, String>,
+    /// The jobs, run in order.
+    pub jobs: Vec<Job>,
+}
+
+fn valid_name(s: &str) -> bool {
+    !s.is_empty() && s.chars().all(|c| c.is_ascii_alphanumeric() || "_-.".contains(c)) && !s.starts_with('.')
+}
+
+impl ExperimentConfig {
+    /// Read and validate an experiment file.
+    pub fn load(path: &std::path::Path) -> Result<ExperimentConfig, ExperimentError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ExperimentError::Io { file: file.clone(), source })?;
+        Self::parse(&text, &file)
+    }
+
+    /// Parse and validate experiment TOML text.
+    pub fn parse(text: &str, file: &str) -> Result<ExperimentConfig, ExperimentError> {
+        let c: ExperimentConfig =
+            toml::from_str(text).map_err(|e| ExperimentError::Parse { file: file.into(), message: e.to_string() })?;
+        let invalid = |field: String, reason: String| ExperimentError::Invalid { file: file.into(), field, reason };
+        if !valid_name(&c.name) {
+            return Err(invalid("name".into(), format!("`{}`: use letters, digits, _ - . only", c.name)));
+        }
+        if c.jobs.is_empty() {
+            return Err(invalid("jobs".into(), "no jobs".into()));
+        }
+        let mut seen = std::collections::HashSet::new();
+        for (k, j) in c.jobs.iter().enumerate() {
+            if !valid_name(&j.name) {
+                return Err(invalid(format!("jobs[{k}].name"), format!("`{}`: use letters, digits, _ - . only", j.name)));
+            }
+            if !seen.insert(j.name.clone()) {
+                return Err(invalid(format!("jobs[{k}].name"), format!("`{}` is used twice", j.name)));
+            }
+            let words = c.expand(j, "OUT").map_err(|r| invalid(format!("jobs[{k}].command"), r))?;
+            if words.is_empty() {
+                return Err(invalid(format!("jobs[{k}].command"), "empty command".into()));
+            }
+            if matches!(words[0].as_str(), "run") {
+                return Err(invalid(format!("jobs[{k}].command"), "an experiment cannot run experiments".into()));
+            }
+        }
+        Ok(c)
+    }
+
+    /// The argument list of a job with `{out}` set to `out` and the `[vars]` substituted.
+    pub fn expand(&self, job: &Job, out: &str) -> Result<Vec<String>, String> {
+        let mut s = job.command.replace("{out}", out);
+        for (k, v) in &self.vars {
+            s = s.replace(&format!("{{{k}}}"), v);
+        }
+        if let Some(i) = s.find('{') {
+            let rest = &s[i..];
+            let end = rest.find('}').map(|e| &rest[..=e]).unwrap_or(rest);
+            return Err(format!("unknown placeholder `{end}` (define it under [vars])"));
+        }
+        Ok(s.split_whitespace().map(str::to_string).collect())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_and_expands() {
+        let c = ExperimentConfig::parse(
+            "name = \"t\"\n[vars]\nq = \"0.1,-0.2,0.3\"\n[[jobs]]\nname = \"a\"\ncommand = \"fk orth3r --q {q} --json\"\n",
+            "t.toml",
+        )
+        .unwrap();
+        assert_eq!(c.expand(&c.jobs[0], "x").unwrap(), vec!["fk", "orth3r", "--q", "0.1,-0.2,0.3", "--json"]);
+    }
+
+    #[test]
+    fn malformed_files_name_the_field() {
+        let cases = [
+            ("name = \"t\"\n", "jobs"),
+            ("name = \"t\"\njobs = []\n", "jobs"),
+            ("name = \"a b\"\n[[jobs]]\nname = \"a\"\ncommand = \"fk\"\n", "name"),
+            ("name = \"t\"\n[[jobs]]\nname = \"a\"\ncommand = \"fk\"\n[[jobs]]\nname = \"a\"\ncommand = \"fk\"\n", "jobs[1].name"),
+            ("name = \"t\"\n[[jobs]]\nname = \"a\"\ncommand = \"fk {nope}\"\n", "jobs[0].command"),
+            ("name = \"t\"\n[[jobs]]\nname = \"a\"\ncommand = \"fk\"\ncolour = 1\n", "colour"),
+            ("name = \"t\"\n[[jobs]]\nname = \"a\"\ncommand = \"run x.toml\"\n", "jobs[0].command"),
+        ];
+        for (text, word) in cases {
+            let e = ExperimentConfig::parse(text, "t.toml").unwrap_err().to_string();
+            assert!(e.contains(word) && e.contains("t.toml"), "`{e}` lacks `{word}`");
+        }
+    }
+}
