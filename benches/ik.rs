@@ -87,7 +87,11 @@ fn crx_histogram() {
     }
     let h: Vec<String> =
         hist.iter().enumerate().filter(|(_, c)| **c > 0).map(|(k, c)| format!("{k}: {c}")).collect();
-    println!("crx10ial solution counts over 10000 random poses (seed 11): {{{}}} in {:.2} s", h.join(", "), t0.elapsed().as_secs_f64());
+    println!(
+        "crx10ial solution counts over 10000 random poses (seed 11): {{{}}} in {:.2} s",
+        h.join(", "),
+        t0.elapsed().as_secs_f64()
+    );
 }
 
 fn bench_ik(c: &mut Criterion) {

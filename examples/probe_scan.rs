@@ -9,5 +9,11 @@ fn main() {
     s.boundary_fraction = std::env::args().nth(2).unwrap().parse().unwrap();
     let t = std::time::Instant::now();
     let rep = scan_robot(&r, &s).unwrap();
-    eprintln!("{:?} cuspidal {} frac {} notes {:?}", t.elapsed(), rep.cuspidal, rep.change_fraction, rep.notes);
+    eprintln!(
+        "{:?} cuspidal {} frac {} notes {:?}",
+        t.elapsed(),
+        rep.cuspidal,
+        rep.change_fraction,
+        rep.notes
+    );
 }

@@ -188,18 +188,13 @@ fn eps_above_the_boundary_manipulability_is_infeasible_without_solving() {
     assert_eq!(res.iterations, 0);
     assert!(res.boundary.iter().any(|b| b.family == Family::Singularity && b.node == 0));
     // a goal with the other sign of det J cannot be reached singularity-free either
-    let other = ocp::solve_pair(
-        &r,
-        &[0.0, -1.0, 1.0],
-        &[0.0, 1.0, 1.0],
-        Connection::Straight,
-        &OcpSettings::default(),
-    )
-    .unwrap();
-    if cuspidal::kinematics::scaled_det(&r, &[0.0, 1.0, 1.0]) < 0.0 {
-        assert_eq!(other.status, OcpStatus::Infeasible);
-        assert!(other.boundary.iter().any(|b| b.family == Family::Singularity && b.node == 50));
-    }
+    let other_goal = [0.0, -1.0, -1.0];
+    assert!(cuspidal::kinematics::scaled_det(&r, &other_goal) < 0.0);
+    let other =
+        ocp::solve_pair(&r, &[0.0, -1.0, 1.0], &other_goal, Connection::Straight, &OcpSettings::default())
+            .unwrap();
+    assert_eq!(other.status, OcpStatus::Infeasible);
+    assert!(other.boundary.iter().any(|b| b.family == Family::Singularity && b.node == 50));
 }
 
 #[test]
@@ -259,7 +254,7 @@ fn plan_pairs_picks_the_fastest_optimal_pair() {
     // two pairs without a map: one solvable, one whose goal has the other sign of det J
     // (infeasible at the boundary, never solved); the winner is the optimal one
     let r = robot::load("orth3r").unwrap();
-    let bad_goal = [0.0, 1.0, 1.0];
+    let bad_goal = [0.0, -1.0, -1.0];
     assert!(cuspidal::kinematics::scaled_det(&r, &bad_goal) < 0.0);
     let pairs = vec![(vec![0.0, -1.0, 1.0], bad_goal.to_vec()), (vec![0.0, -1.0, 1.0], vec![0.5, -0.8, 1.3])];
     let rep =

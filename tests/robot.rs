@@ -116,7 +116,8 @@ fn standard_and_modified_dh_agree() {
         assert!(dp < 1e-12 && da < 1e-12, "orth3r std vs mdh: {dp:e} m, {da:e} rad");
     }
     for r in bundled_robots() {
-        let mdh = robot::file::RobotFile::parse(&to_mdh_toml(&r), "converted").unwrap().build("converted").unwrap();
+        let mdh =
+            robot::file::RobotFile::parse(&to_mdh_toml(&r), "converted").unwrap().build("converted").unwrap();
         for q in random_configs(&r, 200, 14) {
             let (dp, da) = fk(&r, &q).distance(&fk(&mdh, &q));
             assert!(dp < 1e-12 && da < 1e-12, "{}: std vs mdh {dp:e} m {da:e} rad", r.name);
@@ -175,7 +176,12 @@ fn det_j_ignores_q1_and_qn_and_relevance_is_reported() {
                 let mut q2 = q.clone();
                 q2[i] += 1.234;
                 let d1 = det_j(&r, &q2);
-                assert!((d0 - d1).abs() < 1e-12 * (1.0 + d0.abs()), "{}: det J moved with q{}", r.name, i + 1);
+                assert!(
+                    (d0 - d1).abs() < 1e-12 * (1.0 + d0.abs()),
+                    "{}: det J moved with q{}",
+                    r.name,
+                    i + 1
+                );
             }
         }
         let rel = kinematics::relevant_joints(&r);
@@ -264,13 +270,21 @@ fn malformed_cases() -> Vec<(&'static str, &'static str, String, Vec<&'static st
         (
             "triangle inequality",
             "r.toml",
-            j1("inertia = [0.03408, 0.00002, -0.00425, 0.03529, 0.00008, 0.02156]", "inertia = [0.01, 0.0, 0.0, 0.01, 0.0, 0.05]"),
+            j1(
+                "inertia = [0.03408, 0.00002, -0.00425, 0.03529, 0.00008, 0.02156]",
+                "inertia = [0.01, 0.0, 0.0, 0.01, 0.0, 0.05]",
+            ),
             vec!["triangle"],
         ),
         ("negative mass", "r.toml", j1("mass = 7.1", "mass = -7.1"), vec!["mass", "> 0"]),
         ("unknown key", "r.toml", j1("mass = 7.1", "mass = 7.1\nmas = 3"), vec!["unknown field", "mas"]),
         ("bad expression", "r.toml", j1("alpha = \"-pi/2\"", "alpha = \"-pi/\""), vec!["alpha"]),
-        ("wrong joint count", "r.toml", base.replace("task = \"position\"", "task = \"pose\"\nchar_length = 1.0"), vec!["joints", "6"]),
+        (
+            "wrong joint count",
+            "r.toml",
+            base.replace("task = \"position\"", "task = \"pose\"\nchar_length = 1.0"),
+            vec!["joints", "6"],
+        ),
         ("not TOML", "r.toml", "name = [".to_string(), vec!["r.toml"]),
         ("broken URDF", "r.urdf", urdf.replacen("</robot>", "", 1), vec!["XML"]),
         ("URDF link without inertial", "r.urdf", no_inertial, vec!["inertial"]),
@@ -304,7 +318,8 @@ fn malformed_robot_files_fail_with_named_errors_and_cli_exits_2() {
 
 #[test]
 fn joint_errors_name_the_joint() {
-    let text = std::fs::read_to_string(format!("{}/robots/crx10ial.toml", env!("CARGO_MANIFEST_DIR"))).unwrap();
+    let text =
+        std::fs::read_to_string(format!("{}/robots/crx10ial.toml", env!("CARGO_MANIFEST_DIR"))).unwrap();
     let bad = text.replacen("q_min = -4.71239", "q_min = 4.8", 1);
     let e = robot::file::RobotFile::parse(&bad, "x.toml").unwrap().build("x.toml").unwrap_err().to_string();
     assert!(e.contains("joint 'J3' (index 2)") && e.contains("q_min"), "{e}");

@@ -257,11 +257,15 @@ fn legend_for(comps: &[Component], ids: &[u32], axes: &[usize], max: usize) -> V
                 id: cc.id,
                 sign: cc.sign,
                 label: format!(
-                    "#{} det J {} 0, {:.1} %, wraps {}",
+                    "#{} det J {} 0, {:.1} %, {}",
                     cc.id,
                     if cc.sign > 0 { ">" } else { "<" },
                     100.0 * cc.volume / total_vol,
-                    wraps_str(cc, axes)
+                    if cc.wraps.iter().any(|&w| w) {
+                        format!("wraps {}", wraps_str(cc, axes))
+                    } else {
+                        "no wrap".to_string()
+                    }
                 ),
             }
         })
@@ -647,11 +651,17 @@ pub fn connect_cmd(a: ConnectArgs) -> Result<ExitCode> {
             }
             let same = l0.component().is_some() && map.locate(&s.q)?.component() == l0.component();
             let (x, y) = wrap1(s.q[j0], s.q[j1]);
+            // Copies that differ only in other joints coincide in the picture: one marker.
+            if let Some(m) = markers.iter_mut().find(|m| (m.x - x).abs() < 1e-6 && (m.y - y).abs() < 1e-6) {
+                m.label.push_str(&format!(",{}", i + 1));
+                m.filled |= same;
+                continue;
+            }
             markers.push(Marker { x, y, label: format!("{}", i + 1), filled: same });
         }
         let paths: Vec<Polyline> = results
             .iter()
-            .filter(|(_, p)| p.waypoints.len() >= 2 && p.length > 0.0)
+            .filter(|(_, p)| p.waypoints.len() >= 2 && p.length > 1e-6)
             .map(|(i, p)| {
                 let pts: Vec<(f64, f64)> = p.waypoints.iter().map(|w| (w[j0], w[j1])).collect();
                 Polyline {

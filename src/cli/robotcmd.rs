@@ -99,10 +99,19 @@ pub fn robot(cmd: RobotCmd) -> Result<ExitCode> {
                 if let Some((conv, rows)) = &r.dh {
                     println!("DH ({conv:?}):   a [m]      alpha [rad]   d [m]      offset [rad]");
                     for (i, d) in rows.iter().enumerate() {
-                        println!("  {:<8} {:>9.5} {:>12.6} {:>10.5} {:>12.6}", i + 1, d.a, d.alpha, d.d, d.offset);
+                        println!(
+                            "  {:<8} {:>9.5} {:>12.6} {:>10.5} {:>12.6}",
+                            i + 1,
+                            d.a,
+                            d.alpha,
+                            d.d,
+                            d.offset
+                        );
                     }
                 }
-                println!("joint       q_min      q_max     qd_max   qdd_max  jerk_max  tau_max   mass  relevant");
+                println!(
+                    "joint       q_min      q_max     qd_max   qdd_max  jerk_max  tau_max   mass  relevant"
+                );
                 for (i, j) in r.joints.iter().enumerate() {
                     let l = &j.limits;
                     let (lo, hi) = if l.continuous {
@@ -112,7 +121,14 @@ pub fn robot(cmd: RobotCmd) -> Result<ExitCode> {
                     };
                     println!(
                         "{:<8} {:>9} {:>10} {:>9.4} {:>9.2} {:>9.1} {:>8.1} {:>6.3}  {}",
-                        j.name, lo, hi, l.qd_max, l.qdd_max, l.jerk_max, l.tau_max, j.inertial.mass,
+                        j.name,
+                        lo,
+                        hi,
+                        l.qd_max,
+                        l.qdd_max,
+                        l.jerk_max,
+                        l.tau_max,
+                        j.inertial.mass,
                         if rel[i] { "yes" } else { "no" }
                     );
                 }

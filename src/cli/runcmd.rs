@@ -34,7 +34,12 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         let words = cfg.expand(j, "OUT").map_err(|e| anyhow::anyhow!("jobs[{k}].command: {e}"))?;
         let argv = std::iter::once("cuspidal".to_string()).chain(words);
         super::Cli::try_parse_from(argv).map_err(|e| {
-            anyhow::anyhow!("{}: field `jobs[{k}].command` (job `{}`): {}", a.experiment.display(), j.name, e.to_string().trim())
+            anyhow::anyhow!(
+                "{}: field `jobs[{k}].command` (job `{}`): {}",
+                a.experiment.display(),
+                j.name,
+                e.to_string().trim()
+            )
         })?;
     }
     let exe = std::env::current_exe().context("locating the cuspidal executable")?;
@@ -70,7 +75,12 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         if !ok {
             failed += 1;
         }
-        eprintln!("[{}] {} in {:.1} s", j.name, if ok { "ok".to_string() } else { format!("FAILED (exit {code})") }, secs);
+        eprintln!(
+            "[{}] {} in {:.1} s",
+            j.name,
+            if ok { "ok".to_string() } else { format!("FAILED (exit {code})") },
+            secs
+        );
         let stdout_json: Option<serde_json::Value> = serde_json::from_slice(&stdout).ok();
         jobs.push(serde_json::json!({
             "name": j.name,

@@ -93,19 +93,42 @@ fn print_report(r: &ScanReport) {
     println!("robot            {}", r.robot);
     println!("domain / eps     {} / {:e} ({} map)", r.domain, r.eps, r.mode);
     println!("components       {} positive, {} negative", r.components_pos, r.components_neg);
-    println!("poses            {} sampled, {} admit a nonsingular change ({:.1} %)", r.poses, r.poses_with_change, 100.0 * r.change_fraction);
-    println!("IKS              up to {} per pose, up to {} in one aspect; histogram {:?}", r.max_iks, r.max_iks_per_aspect, r.iks_histogram);
+    println!(
+        "poses            {} sampled, {} admit a nonsingular change ({:.1} %)",
+        r.poses,
+        r.poses_with_change,
+        100.0 * r.change_fraction
+    );
+    println!(
+        "IKS              up to {} per pose, up to {} in one aspect; histogram {:?}",
+        r.max_iks, r.max_iks_per_aspect, r.iks_histogram
+    );
     println!("verdict (map)    {}", if r.cuspidal { "CUSPIDAL" } else { "no nonsingular change found" });
     if let Some(w) = &r.witness {
-        println!("witness          pose at {}, IKS {} and {} in component {}", fmt_list(&w.position, 4), fmt_list(&w.q_a, 4), fmt_list(&w.q_b, 4), w.component);
-        println!("                 path of {} waypoints, length {:.3} rad, min mu {:.3e}", w.path.len(), w.path_length, w.min_mu);
+        println!(
+            "witness          pose at {}, IKS {} and {} in component {}",
+            fmt_list(&w.position, 4),
+            fmt_list(&w.q_a, 4),
+            fmt_list(&w.q_b, 4),
+            w.component
+        );
+        println!(
+            "                 path of {} waypoints, length {:.3} rad, min mu {:.3e}",
+            w.path.len(),
+            w.path_length,
+            w.min_mu
+        );
     }
     if let Some(c) = &r.cusp {
         println!(
             "verdict (cusps)  {} cusp point(s) -> {}{}",
             c.cusps.len(),
             if c.cuspidal { "cuspidal" } else { "non-cuspidal" },
-            if c.genericity.is_generic() { String::new() } else { format!(" (NON-GENERIC robot: {:?}; the cusp criterion does not apply)", c.genericity) }
+            if c.genericity.is_generic() {
+                String::new()
+            } else {
+                format!(" (NON-GENERIC robot: {:?}; the cusp criterion does not apply)", c.genericity)
+            }
         );
     }
     if r.disagreement == Some(true) {
@@ -169,7 +192,10 @@ pub fn sweep_row(rep: &ScanReport) -> Row {
         rep.max_iks.to_string(),
         rep.max_iks_per_aspect.to_string(),
         format!("{:.4}", rep.change_fraction),
-        rep.witness.as_ref().map(|w| format!("{:.4} {:.4} {:.4}", w.position[0], w.position[1], w.position[2])).unwrap_or_default(),
+        rep.witness
+            .as_ref()
+            .map(|w| format!("{:.4} {:.4} {:.4}", w.position[0], w.position[1], w.position[2]))
+            .unwrap_or_default(),
         format!("{:.4}", rep.seconds),
     ];
     SWEEP_COLUMNS.iter().zip(vals).map(|(k, v)| (k.to_string(), v)).collect()
@@ -199,7 +225,11 @@ pub fn sweep_cmd(a: SweepArgs) -> Result<ExitCode> {
         None => Shard::ALL,
     };
     let out = a.out.clone().unwrap_or_else(|| {
-        let base = if shard == Shard::ALL { format!("{}.csv", fam.name) } else { format!("{}.shard{}of{}.csv", fam.name, shard.index, shard.count) };
+        let base = if shard == Shard::ALL {
+            format!("{}.csv", fam.name)
+        } else {
+            format!("{}.shard{}of{}.csv", fam.name, shard.index, shard.count)
+        };
         Path::new("results/sweeps").join(base)
     });
     let first = fam.robot(0)?;
@@ -241,7 +271,12 @@ pub fn sweep_cmd(a: SweepArgs) -> Result<ExitCode> {
     if let Some(b) = bar {
         b.finish_and_clear();
     }
-    eprintln!("sweep {}: {n} robots computed in {:.1} s, results in {}", fam.name, t0.elapsed().as_secs_f64(), out.display());
+    eprintln!(
+        "sweep {}: {n} robots computed in {:.1} s, results in {}",
+        fam.name,
+        t0.elapsed().as_secs_f64(),
+        out.display()
+    );
     Ok(ExitCode::SUCCESS)
 }
 

@@ -85,15 +85,17 @@ impl ExperimentConfig {
     /// Read and validate an experiment file.
     pub fn load(path: &std::path::Path) -> Result<ExperimentConfig, ExperimentError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ExperimentError::Io { file: file.clone(), source })?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| ExperimentError::Io { file: file.clone(), source })?;
         Self::parse(&text, &file)
     }
 
     /// Parse and validate experiment TOML text.
     pub fn parse(text: &str, file: &str) -> Result<ExperimentConfig, ExperimentError> {
-        let c: ExperimentConfig =
-            toml::from_str(text).map_err(|e| ExperimentError::Parse { file: file.into(), message: e.to_string() })?;
-        let invalid = |field: String, reason: String| ExperimentError::Invalid { file: file.into(), field, reason };
+        let c: ExperimentConfig = toml::from_str(text)
+            .map_err(|e| ExperimentError::Parse { file: file.into(), message: e.to_string() })?;
+        let invalid =
+            |field: String, reason: String| ExperimentError::Invalid { file: file.into(), field, reason };
         if !valid_name(&c.name) {
             return Err(invalid("name".into(), format!("`{}`: use letters, digits, _ - . only", c.name)));
         }
@@ -103,7 +105,10 @@ impl ExperimentConfig {
         let mut seen = std::collections::HashSet::new();
         for (k, j) in c.jobs.iter().enumerate() {
             if !valid_name(&j.name) {
-                return Err(invalid(format!("jobs[{k}].name"), format!("`{}`: use letters, digits, _ - . only", j.name)));
+                return Err(invalid(
+                    format!("jobs[{k}].name"),
+                    format!("`{}`: use letters, digits, _ - . only", j.name),
+                ));
             }
             if !seen.insert(j.name.clone()) {
                 return Err(invalid(format!("jobs[{k}].name"), format!("`{}` is used twice", j.name)));
@@ -113,7 +118,10 @@ impl ExperimentConfig {
                 return Err(invalid(format!("jobs[{k}].command"), "empty command".into()));
             }
             if matches!(words[0].as_str(), "run") {
-                return Err(invalid(format!("jobs[{k}].command"), "an experiment cannot run experiments".into()));
+                return Err(invalid(
+                    format!("jobs[{k}].command"),
+                    "an experiment cannot run experiments".into(),
+                ));
             }
         }
         Ok(c)

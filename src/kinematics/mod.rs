@@ -48,10 +48,7 @@ impl Default for KinData {
 #[inline]
 pub fn forward(robot: &Robot, q: &[f64]) -> KinData {
     debug_assert_eq!(q.len(), robot.dof());
-    let mut d = KinData {
-        n: robot.dof(),
-        ..Default::default()
-    };
+    let mut d = KinData { n: robot.dof(), ..Default::default() };
     let mut t = robot.base;
     for (i, j) in robot.joints.iter().enumerate() {
         t = t.mul(&j.pre).mul_rot_z(j.sign * q[i] + j.offset);
@@ -201,12 +198,7 @@ pub fn evaluate(robot: &Robot, q: &[f64]) -> KinEval {
     let d = forward(robot, q);
     let jm = jacobian_from(&d);
     let det = det_of(robot.task, &jm);
-    KinEval {
-        tool: d.tool,
-        jacobian: jm,
-        det_j: det,
-        mu: (det * det_scale(robot)).abs(),
-    }
+    KinEval { tool: d.tool, jacobian: jm, det_j: det, mu: (det * det_scale(robot)).abs() }
 }
 
 /// Derivative of the Jacobian columns with respect to `q_i`, from a forward-kinematics result.
@@ -234,7 +226,8 @@ pub fn jacobian_derivative(d: &KinData, jm: &Matrix6<f64>, i: usize) -> Matrix6<
 
 /// Adjugate of a 3x3 matrix (valid when singular).
 fn adjugate3(m: &Matrix3<f64>) -> Matrix3<f64> {
-    let c = |r0: usize, r1: usize, c0: usize, c1: usize| m[(r0, c0)] * m[(r1, c1)] - m[(r0, c1)] * m[(r1, c0)];
+    let c =
+        |r0: usize, r1: usize, c0: usize, c1: usize| m[(r0, c0)] * m[(r1, c1)] - m[(r0, c1)] * m[(r1, c0)];
     Matrix3::new(
         c(1, 2, 1, 2),
         -c(0, 2, 1, 2),

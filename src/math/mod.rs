@@ -28,10 +28,7 @@ impl Default for Frame {
 impl Frame {
     /// The identity transform.
     pub fn identity() -> Self {
-        Frame {
-            rot: Matrix3::identity(),
-            pos: Vector3::zeros(),
-        }
+        Frame { rot: Matrix3::identity(), pos: Vector3::zeros() }
     }
 
     /// A frame from a rotation matrix and a translation (m).
@@ -41,46 +38,31 @@ impl Frame {
 
     /// Pure translation (m).
     pub fn translation(x: f64, y: f64, z: f64) -> Self {
-        Frame {
-            rot: Matrix3::identity(),
-            pos: Vector3::new(x, y, z),
-        }
+        Frame { rot: Matrix3::identity(), pos: Vector3::new(x, y, z) }
     }
 
     /// Rotation about x by `a` (rad).
     pub fn rot_x(a: f64) -> Self {
         let (s, c) = a.sin_cos();
-        Frame {
-            rot: Matrix3::new(1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c),
-            pos: Vector3::zeros(),
-        }
+        Frame { rot: Matrix3::new(1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c), pos: Vector3::zeros() }
     }
 
     /// Rotation about z by `a` (rad).
     pub fn rot_z(a: f64) -> Self {
         let (s, c) = a.sin_cos();
-        Frame {
-            rot: Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0),
-            pos: Vector3::zeros(),
-        }
+        Frame { rot: Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0), pos: Vector3::zeros() }
     }
 
     /// Frame from a translation (m) and roll-pitch-yaw angles (rad), `R = Rz(yaw) Ry(pitch) Rx(roll)`
     /// (the URDF convention: fixed axes x, y, z).
     pub fn from_xyz_rpy(xyz: [f64; 3], rpy: [f64; 3]) -> Self {
-        Frame {
-            rot: rpy_to_matrix(rpy[0], rpy[1], rpy[2]),
-            pos: Vector3::new(xyz[0], xyz[1], xyz[2]),
-        }
+        Frame { rot: rpy_to_matrix(rpy[0], rpy[1], rpy[2]), pos: Vector3::new(xyz[0], xyz[1], xyz[2]) }
     }
 
     /// Composition `self * other`.
     #[inline]
     pub fn mul(&self, other: &Frame) -> Frame {
-        Frame {
-            rot: self.rot * other.rot,
-            pos: self.rot * other.pos + self.pos,
-        }
+        Frame { rot: self.rot * other.rot, pos: self.rot * other.pos + self.pos }
     }
 
     /// `self * Rz(theta)`, computed column-wise (cheaper than a full product).
@@ -99,10 +81,7 @@ impl Frame {
     #[inline]
     pub fn inverse(&self) -> Frame {
         let rt = self.rot.transpose();
-        Frame {
-            rot: rt,
-            pos: -(rt * self.pos),
-        }
+        Frame { rot: rt, pos: -(rt * self.pos) }
     }
 
     /// Apply the transform to a point (m).
@@ -114,18 +93,12 @@ impl Frame {
     /// Convert to an nalgebra isometry.
     pub fn to_isometry(&self) -> Isometry3<f64> {
         let r = Rotation3::from_matrix_unchecked(self.rot);
-        Isometry3::from_parts(
-            Translation3::from(self.pos),
-            UnitQuaternion::from_rotation_matrix(&r),
-        )
+        Isometry3::from_parts(Translation3::from(self.pos), UnitQuaternion::from_rotation_matrix(&r))
     }
 
     /// Convert from an nalgebra isometry.
     pub fn from_isometry(iso: &Isometry3<f64>) -> Frame {
-        Frame {
-            rot: *iso.rotation.to_rotation_matrix().matrix(),
-            pos: iso.translation.vector,
-        }
+        Frame { rot: *iso.rotation.to_rotation_matrix().matrix(), pos: iso.translation.vector }
     }
 
     /// The 4x4 homogeneous matrix.
@@ -163,8 +136,7 @@ pub fn matrix_to_rpy(r: &Matrix3<f64>) -> [f64; 3] {
 
 /// Angle (rad, in [0, pi]) of a rotation matrix, computed robustly near 0 and pi.
 pub fn rotation_angle(r: &Matrix3<f64>) -> f64 {
-    let s = 0.5
-        * Vector3::new(r[(2, 1)] - r[(1, 2)], r[(0, 2)] - r[(2, 0)], r[(1, 0)] - r[(0, 1)]).norm();
+    let s = 0.5 * Vector3::new(r[(2, 1)] - r[(1, 2)], r[(0, 2)] - r[(2, 0)], r[(1, 0)] - r[(0, 1)]).norm();
     let c = 0.5 * (r.trace() - 1.0);
     s.atan2(c)
 }
@@ -193,10 +165,7 @@ pub fn angle_distance(a: f64, b: f64) -> f64 {
 
 /// Maximum per-joint circle distance (rad) between two configurations: the torus sup-distance.
 pub fn torus_distance(a: &[f64], b: &[f64]) -> f64 {
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| angle_distance(*x, *y))
-        .fold(0.0, f64::max)
+    a.iter().zip(b).map(|(x, y)| angle_distance(*x, *y)).fold(0.0, f64::max)
 }
 
 /// Parse an angle or length expression used in robot files: a number, `pi`, and products or

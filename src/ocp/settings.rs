@@ -54,7 +54,7 @@ pub struct OcpSettings {
     /// singularity in units of det(D J)). Default 1e-7.
     pub tol_feas: f64,
     /// Optimality tolerance: the predicted decrease of the l1 merit model of the last QP step,
-    /// relative to `max(1, |objective|)`. Default 1e-8.
+    /// relative to `max(1, |objective|)`. Default 1e-7 (0.1 microsecond on a 1 s motion).
     pub tol_opt: f64,
     /// Step tolerance: a feasible iterate whose QP step is below this (scaled infinity norm,
     /// trust region inactive) is accepted as optimal. Default 1e-9.
@@ -120,7 +120,7 @@ impl Default for OcpSettings {
             h_min: 1e-4,
             h_max: 1.0,
             tol_feas: 1e-7,
-            tol_opt: 1e-8,
+            tol_opt: 1e-7,
             tol_step: 1e-9,
             max_iter: 300,
             tr_init: 0.5,

@@ -19,7 +19,7 @@
 //! *Globalisation*: a trust region on the l1 merit `phi = f + rho * sum violation`, accepting a
 //! step when `ared / pred >= tr_eta`, with one second-order correction (constraints re-centred
 //! at `z + d`) before a rejection. *Penalty*: when the QP cannot reduce the linearised
-//! violation to half the current violation, `rho` is raised tenfold (up to `rho_max`) and the
+//! violation to half the current violation (and to `tol_feas`), `rho` is raised tenfold (up to `rho_max`) and the
 //! QP re-solved. *Statuses*: `optimal` when the violation is below `tol_feas` and the predicted
 //! merit decrease below `tol_opt` (or the step below `tol_step`); `infeasible` when a
 //! stationary point of the violation is reached at `rho_max` or the trust region collapses
@@ -446,7 +446,7 @@ pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
             sol = solve_qp(&mut solver, &mut reused, &pnz, &q, &anz, &b, rho, &mut qp_ms);
             let Some(ref so) = sol else { break };
             let lin: f64 = so.x[nv..].iter().map(|v| v.max(0.0)).sum();
-            if lin > 1e-9_f64.max(0.5 * viol_sum)
+            if lin > s.tol_feas.max(0.5 * viol_sum)
                 && rho < s.rho_max
                 && resolves < 3
                 && iterations < s.max_iter

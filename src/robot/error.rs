@@ -42,12 +42,7 @@ pub enum RobotError {
 
 impl RobotError {
     /// Shorthand for [`RobotError::Invalid`].
-    pub fn invalid(
-        file: &str,
-        joint: Option<(usize, &str)>,
-        field: &str,
-        reason: impl Into<String>,
-    ) -> Self {
+    pub fn invalid(file: &str, joint: Option<(usize, &str)>, field: &str, reason: impl Into<String>) -> Self {
         let location = match joint {
             Some((i, name)) => format!("joint '{name}' (index {i}): "),
             None => String::new(),

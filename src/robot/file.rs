@@ -166,10 +166,7 @@ pub fn check_inertia(i: &Matrix3<f64>) -> Result<(), String> {
 impl RobotFile {
     /// Parse TOML text; `file` names the source in messages.
     pub fn parse(text: &str, file: &str) -> Result<RobotFile, RobotError> {
-        toml::from_str(text).map_err(|e| RobotError::Parse {
-            file: file.to_string(),
-            message: e.to_string(),
-        })
+        toml::from_str(text).map_err(|e| RobotError::Parse { file: file.to_string(), message: e.to_string() })
     }
 
     /// Validate and convert to the canonical model.
@@ -180,19 +177,20 @@ impl RobotFile {
                 file,
                 None,
                 "joints",
-                format!(
-                    "task `{:?}` needs {} joints, the file has {n}",
-                    self.task,
-                    self.task.dof()
-                )
-                .to_lowercase(),
+                format!("task `{:?}` needs {} joints, the file has {n}", self.task, self.task.dof())
+                    .to_lowercase(),
             ));
         }
         let char_length = match (&self.char_length, self.task) {
             (Some(l), _) => {
                 let v = l.eval(file, None, "char_length")?;
                 if v <= 0.0 {
-                    return Err(RobotError::invalid(file, None, "char_length", format!("must be > 0, got {v}")));
+                    return Err(RobotError::invalid(
+                        file,
+                        None,
+                        "char_length",
+                        format!("must be > 0, got {v}"),
+                    ));
                 }
                 v
             }
@@ -210,7 +208,12 @@ impl RobotFile {
             None => Vector3::new(0.0, 0.0, -9.81),
             Some(g) => {
                 if g.len() != 3 {
-                    return Err(RobotError::invalid(file, None, "gravity", format!("expected 3 values, got {}", g.len())));
+                    return Err(RobotError::invalid(
+                        file,
+                        None,
+                        "gravity",
+                        format!("expected 3 values, got {}", g.len()),
+                    ));
                 }
                 Vector3::new(
                     g[0].eval(file, None, "gravity")?,
@@ -224,7 +227,12 @@ impl RobotFile {
             Some(v) => {
                 let s = v.eval(file, None, "coulomb_smoothing")?;
                 if s <= 0.0 {
-                    return Err(RobotError::invalid(file, None, "coulomb_smoothing", format!("must be > 0, got {s}")));
+                    return Err(RobotError::invalid(
+                        file,
+                        None,
+                        "coulomb_smoothing",
+                        format!("must be > 0, got {s}"),
+                    ));
                 }
                 s
             }
@@ -300,7 +308,12 @@ impl RobotFile {
                 return Err(RobotError::invalid(file, loc, "mass", format!("must be > 0 kg, got {mass}")));
             }
             if js.com.len() != 3 {
-                return Err(RobotError::invalid(file, loc, "com", format!("expected 3 values, got {}", js.com.len())));
+                return Err(RobotError::invalid(
+                    file,
+                    loc,
+                    "com",
+                    format!("expected 3 values, got {}", js.com.len()),
+                ));
             }
             let mut com = Vector3::zeros();
             for k in 0..3 {
@@ -326,7 +339,12 @@ impl RobotFile {
                     Some(v) => {
                         let x = v.eval(file, loc, field)?;
                         if x < 0.0 {
-                            return Err(RobotError::invalid(file, loc, field, format!("must be >= 0, got {x}")));
+                            return Err(RobotError::invalid(
+                                file,
+                                loc,
+                                field,
+                                format!("must be >= 0, got {x}"),
+                            ));
                         }
                         Ok(x)
                     }
@@ -365,11 +383,8 @@ impl RobotFile {
                 // T = Rx(al0) Tx(a0) Rz(th1) Tz(d1) Rx(al1) Tx(a1) Rz(th2) Tz(d2) ...
                 for i in 0..n {
                     let rx_tx = Frame::rot_x(rows[i].alpha).mul(&Frame::translation(rows[i].a, 0.0, 0.0));
-                    joints[i].pre = if i == 0 {
-                        rx_tx
-                    } else {
-                        Frame::translation(0.0, 0.0, rows[i - 1].d).mul(&rx_tx)
-                    };
+                    joints[i].pre =
+                        if i == 0 { rx_tx } else { Frame::translation(0.0, 0.0, rows[i - 1].d).mul(&rx_tx) };
                     joints[i].link_frame = Frame::translation(0.0, 0.0, rows[i].d);
                 }
                 flange = Frame::translation(0.0, 0.0, rows[n - 1].d);
@@ -398,9 +413,7 @@ pub fn dh_link(r: &DhRow) -> Frame {
 /// Load a robot TOML file from disk.
 pub fn load_toml(path: &std::path::Path) -> Result<Robot, RobotError> {
     let file = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|source| RobotError::Io {
-        file: file.clone(),
-        source,
-    })?;
+    let text =
+        std::fs::read_to_string(path).map_err(|source| RobotError::Io { file: file.clone(), source })?;
     RobotFile::parse(&text, &file)?.build(&file)
 }

@@ -36,13 +36,7 @@ pub struct UrdfOptions {
 
 impl Default for UrdfOptions {
     fn default() -> Self {
-        UrdfOptions {
-            qdd_max: 10.0,
-            jerk_max: 100.0,
-            char_length: 1.0,
-            coulomb_smoothing: 0.02,
-            tip: None,
-        }
+        UrdfOptions { qdd_max: 10.0, jerk_max: 100.0, char_length: 1.0, coulomb_smoothing: 0.02, tip: None }
     }
 }
 
@@ -102,10 +96,7 @@ fn z_to(a: &Vector3<f64>) -> Matrix3<f64> {
 
 /// Parse URDF text; `file` names the source in messages.
 pub fn parse_urdf(text: &str, file: &str, opts: &UrdfOptions) -> Result<Robot, RobotError> {
-    let perr = |m: String| RobotError::Parse {
-        file: file.to_string(),
-        message: m,
-    };
+    let perr = |m: String| RobotError::Parse { file: file.to_string(), message: m };
     let doc = roxmltree::Document::parse(text).map_err(|e| perr(format!("not valid XML: {e}")))?;
     let root = doc.root_element();
     if !root.has_tag_name("robot") {
@@ -132,7 +123,8 @@ pub fn parse_urdf(text: &str, file: &str, opts: &UrdfOptions) -> Result<Robot, R
                     .ok_or_else(|| perr(format!("{what}: no <inertia>")))?;
                 let mut v = [0.0; 6];
                 for (k, key) in ["ixx", "ixy", "ixz", "iyy", "iyz", "izz"].iter().enumerate() {
-                    let s = it.attribute(*key).ok_or_else(|| perr(format!("{what}: <inertia> has no {key}")))?;
+                    let s =
+                        it.attribute(*key).ok_or_else(|| perr(format!("{what}: <inertia> has no {key}")))?;
                     v[k] = parse_floats(s, file, &format!("{what} {key}"), 1)?[0];
                 }
                 Some((origin, mass, v))
@@ -143,7 +135,8 @@ pub fn parse_urdf(text: &str, file: &str, opts: &UrdfOptions) -> Result<Robot, R
     let mut joints: Vec<UJoint> = Vec::new();
     for j in root.children().filter(|c| c.has_tag_name("joint")) {
         let jname = j.attribute("name").ok_or_else(|| perr("a <joint> has no name".into()))?.to_string();
-        let kind = j.attribute("type").ok_or_else(|| perr(format!("joint '{jname}' has no type")))?.to_string();
+        let kind =
+            j.attribute("type").ok_or_else(|| perr(format!("joint '{jname}' has no type")))?.to_string();
         let get = |tag: &str| -> Result<String, RobotError> {
             j.children()
                 .find(|c| c.has_tag_name(tag))
@@ -200,7 +193,10 @@ pub fn parse_urdf(text: &str, file: &str, opts: &UrdfOptions) -> Result<Robot, R
             }
             let mut cur = tip.clone();
             while cur != root_link {
-                let j = joints.iter().find(|j| j.child == cur).ok_or_else(|| perr(format!("link '{cur}' has no parent")))?;
+                let j = joints
+                    .iter()
+                    .find(|j| j.child == cur)
+                    .ok_or_else(|| perr(format!("link '{cur}' has no parent")))?;
                 path.push(j);
                 cur = j.parent.clone();
             }
@@ -276,23 +272,40 @@ pub fn parse_urdf(text: &str, file: &str, opts: &UrdfOptions) -> Result<Robot, R
             let lo = lo.ok_or_else(|| RobotError::invalid(file, loc, "limit.lower", "missing"))?;
             let hi = hi.ok_or_else(|| RobotError::invalid(file, loc, "limit.upper", "missing"))?;
             if lo >= hi {
-                return Err(RobotError::invalid(file, loc, "limit.lower", format!("lower = {lo} must be below upper = {hi}")));
+                return Err(RobotError::invalid(
+                    file,
+                    loc,
+                    "limit.lower",
+                    format!("lower = {lo} must be below upper = {hi}"),
+                ));
             }
             (lo, hi)
         };
         if vel <= 0.0 || eff <= 0.0 {
-            return Err(RobotError::invalid(file, loc, "limit", format!("velocity ({vel}) and effort ({eff}) must be > 0")));
+            return Err(RobotError::invalid(
+                file,
+                loc,
+                "limit",
+                format!("velocity ({vel}) and effort ({eff}) must be > 0"),
+            ));
         }
         let link = &links[&j.child];
         let (iorig, mass, iv) = link.inertial.ok_or_else(|| {
             RobotError::invalid(file, loc, "inertial", format!("link '{}' has no <inertial>", j.child))
         })?;
         if !(mass > 0.0) {
-            return Err(RobotError::invalid(file, loc, "inertial.mass", format!("link '{}': must be > 0 kg, got {mass}", j.child)));
+            return Err(RobotError::invalid(
+                file,
+                loc,
+                "inertial.mass",
+                format!("link '{}': must be > 0 kg, got {mass}", j.child),
+            ));
         }
         let i_local = Matrix3::new(iv[0], iv[1], iv[2], iv[1], iv[3], iv[4], iv[2], iv[4], iv[5]);
         let inertia = iorig.rot * i_local * iorig.rot.transpose();
-        check_inertia(&inertia).map_err(|r| RobotError::invalid(file, loc, "inertial.inertia", format!("link '{}': {r}", j.child)))?;
+        check_inertia(&inertia).map_err(|r| {
+            RobotError::invalid(file, loc, "inertial.inertia", format!("link '{}': {r}", j.child))
+        })?;
         out_joints.push(Joint {
             name: j.name.clone(),
             pre,
@@ -332,6 +345,7 @@ pub fn parse_urdf(text: &str, file: &str, opts: &UrdfOptions) -> Result<Robot, R
 /// Load a URDF file from disk.
 pub fn load_urdf(path: &std::path::Path, opts: &UrdfOptions) -> Result<Robot, RobotError> {
     let file = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|source| RobotError::Io { file: file.clone(), source })?;
+    let text =
+        std::fs::read_to_string(path).map_err(|source| RobotError::Io { file: file.clone(), source })?;
     parse_urdf(&text, &file, opts)
 }

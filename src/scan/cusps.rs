@@ -90,7 +90,8 @@ pub fn genericity(robot: &Robot) -> Genericity {
 }
 
 fn adj3(m: &Matrix3<f64>) -> Matrix3<f64> {
-    let c = |r0: usize, r1: usize, c0: usize, c1: usize| m[(r0, c0)] * m[(r1, c1)] - m[(r0, c1)] * m[(r1, c0)];
+    let c =
+        |r0: usize, r1: usize, c0: usize, c1: usize| m[(r0, c0)] * m[(r1, c1)] - m[(r0, c1)] * m[(r1, c0)];
     Matrix3::new(
         c(1, 2, 1, 2),
         -c(0, 2, 1, 2),
@@ -160,7 +161,11 @@ fn newton(robot: &Robot, start: Vector2<f64>, tol: f64) -> Option<Vector2<f64>> 
     // Accept with the best kernel column at the root.
     let col = best_column(robot, &x);
     let (d, c, scale) = residual(robot, &x, col);
-    if d.abs() < tol && scale > 0.0 && (c / scale).abs() < tol.sqrt() * 1e-2 && image_reverses(robot, [x[0], x[1]], 1e-3) {
+    if d.abs() < tol
+        && scale > 0.0
+        && (c / scale).abs() < tol.sqrt() * 1e-2
+        && image_reverses(robot, [x[0], x[1]], 1e-3)
+    {
         Some(Vector2::new(wrap_to_pi(x[0]), wrap_to_pi(x[1])))
     } else {
         None
@@ -194,7 +199,6 @@ pub fn image_reverses(r: &Robot, c: [f64; 2], s: f64) -> bool {
     // A stationary image (a degenerate curve along which FK is constant) is not a cusp.
     pa.norm() > 1e-9 * s && pb.norm() > 1e-9 * s && pa.normalize().dot(&pb.normalize()) > 0.9
 }
-
 
 /// Find every cusp point of a 3R positioning robot on the `(q2, q3)` torus.
 ///

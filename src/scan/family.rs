@@ -131,39 +131,53 @@ impl Family {
     /// Read a family file.
     pub fn load(path: &std::path::Path) -> Result<Family, FamilyError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| FamilyError::Io { file: file.clone(), source })?;
+        let text =
+            std::fs::read_to_string(path).map_err(|source| FamilyError::Io { file: file.clone(), source })?;
         let dir = path.parent().unwrap_or(std::path::Path::new("."));
         Family::parse(&text, &file, dir)
     }
 
     /// Parse family TOML text; relative base paths resolve against `dir`.
     pub fn parse(text: &str, file: &str, dir: &std::path::Path) -> Result<Family, FamilyError> {
-        let ff: FamilyFile =
-            toml::from_str(text).map_err(|e| FamilyError::Parse { file: file.into(), message: e.to_string() })?;
-        let invalid = |field: &str, reason: String| FamilyError::Invalid { file: file.into(), field: field.into(), reason };
+        let ff: FamilyFile = toml::from_str(text)
+            .map_err(|e| FamilyError::Parse { file: file.into(), message: e.to_string() })?;
+        let invalid = |field: &str, reason: String| FamilyError::Invalid {
+            file: file.into(),
+            field: field.into(),
+            reason,
+        };
         // The base as a raw robot file.
-        let (base_text, base_name) = if let Some((_, t)) = robot::BUNDLED.iter().find(|(n, _)| *n == ff.base) {
+        let (base_text, base_name) = if let Some((_, t)) = robot::BUNDLED.iter().find(|(n, _)| *n == ff.base)
+        {
             (t.to_string(), format!("bundled:{}", ff.base))
         } else {
             let p = dir.join(&ff.base);
-            let t = std::fs::read_to_string(&p).map_err(|e| invalid("base", format!("`{}`: {e}", p.display())))?;
+            let t = std::fs::read_to_string(&p)
+                .map_err(|e| invalid("base", format!("`{}`: {e}", p.display())))?;
             (t, p.display().to_string())
         };
-        let base = RobotFile::parse(&base_text, &base_name).map_err(|source| FamilyError::Base { file: file.into(), source })?;
+        let base = RobotFile::parse(&base_text, &base_name)
+            .map_err(|source| FamilyError::Base { file: file.into(), source })?;
         base.build(&base_name).map_err(|source| FamilyError::Base { file: file.into(), source })?;
         if base.convention != Convention::Dh {
             return Err(invalid("base", "sweeps need a standard-DH base file".into()));
         }
         let n = base.joints.len();
         if ff.grid.is_empty() == ff.robots.is_empty() {
-            return Err(invalid("grid", "give either [[grid]] ranges or [[robots]] entries (exactly one of them)".into()));
+            return Err(invalid(
+                "grid",
+                "give either [[grid]] ranges or [[robots]] entries (exactly one of them)".into(),
+            ));
         }
         let (params, members) = if !ff.grid.is_empty() {
             let mut params = Vec::new();
             for (k, r) in ff.grid.iter().enumerate() {
                 let field = format!("grid[{k}].param");
                 if parse_param(&r.param, n).is_none() {
-                    return Err(invalid(&field, format!("`{}` is not a<i>, d<i>, alpha<i> or offset<i> with 1 <= i <= {n}", r.param)));
+                    return Err(invalid(
+                        &field,
+                        format!("`{}` is not a<i>, d<i>, alpha<i> or offset<i> with 1 <= i <= {n}", r.param),
+                    ));
                 }
                 if params.contains(&r.param) {
                     return Err(invalid(&field, format!("`{}` appears twice", r.param)));
@@ -187,7 +201,11 @@ impl Family {
                 for (k, r) in ff.grid.iter().enumerate().rev() {
                     let i = rem % r.steps;
                     rem /= r.steps;
-                    v[k] = if r.steps == 1 { r.from } else { r.from + (r.to - r.from) * i as f64 / (r.steps - 1) as f64 };
+                    v[k] = if r.steps == 1 {
+                        r.from
+                    } else {
+                        r.from + (r.to - r.from) * i as f64 / (r.steps - 1) as f64
+                    };
                 }
                 members.push(v);
             }
@@ -196,14 +214,20 @@ impl Family {
             let params: Vec<String> = ff.robots[0].keys().cloned().collect();
             for p in &params {
                 if parse_param(p, n).is_none() {
-                    return Err(invalid("robots[0]", format!("`{p}` is not a<i>, d<i>, alpha<i> or offset<i>")));
+                    return Err(invalid(
+                        "robots[0]",
+                        format!("`{p}` is not a<i>, d<i>, alpha<i> or offset<i>"),
+                    ));
                 }
             }
             let mut members = Vec::new();
             for (k, m) in ff.robots.iter().enumerate() {
                 let keys: Vec<String> = m.keys().cloned().collect();
                 if keys != params {
-                    return Err(invalid(&format!("robots[{k}]"), format!("has keys {keys:?}, expected {params:?} like robots[0]")));
+                    return Err(invalid(
+                        &format!("robots[{k}]"),
+                        format!("has keys {keys:?}, expected {params:?} like robots[0]"),
+                    ));
                 }
                 let v: Vec<f64> = params.iter().map(|p| m[p]).collect();
                 if v.iter().any(|x| !x.is_finite()) {

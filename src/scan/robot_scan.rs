@@ -191,7 +191,12 @@ struct PoseOutcome {
     pair: Option<(Vec<f64>, Vec<f64>, u32)>,
 }
 
-fn analyse_pose(robot: &Robot, map: &dyn AspectMap, sample: Vec<f64>, settings: &ScanSettings) -> Option<PoseOutcome> {
+fn analyse_pose(
+    robot: &Robot,
+    map: &dyn AspectMap,
+    sample: Vec<f64>,
+    settings: &ScanSettings,
+) -> Option<PoseOutcome> {
     let t = kinematics::fk(robot, &sample);
     let target = match robot.task {
         Task::Position => Target::Position(t.pos),
@@ -252,7 +257,9 @@ pub fn scan_robot(robot: &Robot, settings: &ScanSettings) -> Result<ScanReport, 
     let n_boundary = (settings.poses as f64 * settings.boundary_fraction).round() as usize;
     let samples: Vec<Vec<f64>> = (0..settings.poses)
         .map(|k| {
-            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(settings.seed.wrapping_mul(0x9E37_79B9).wrapping_add(k as u64));
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(
+                settings.seed.wrapping_mul(0x9E37_79B9).wrapping_add(k as u64),
+            );
             let q = uniform(robot, domain, &mut rng);
             if k < n_boundary {
                 near_boundary(robot, q.clone(), &mut rng).unwrap_or(q)
@@ -272,7 +279,9 @@ pub fn scan_robot(robot: &Robot, settings: &ScanSettings) -> Result<ScanReport, 
     if let Some(c) = &cusp {
         for (k, cq) in c.cusps.iter().enumerate() {
             for m in 0..settings.cusp_samples {
-                let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(settings.seed ^ (0xC05F_0000 + (k * 100_000 + m) as u64));
+                let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(
+                    settings.seed ^ (0xC05F_0000 + (k * 100_000 + m) as u64),
+                );
                 let r = 10f64.powf(rng.random_range(-3.0..-1.0));
                 let a = rng.random_range(0.0..std::f64::consts::TAU);
                 samples.push(vec![rng.random_range(-3.0..3.0), cq[0] + r * a.cos(), cq[1] + r * a.sin()]);

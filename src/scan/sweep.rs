@@ -132,7 +132,8 @@ where
         .chain(columns.iter().map(|c| c.to_string()))
         .collect::<Vec<_>>()
         .join(",");
-    let comment = format!("# family={} members={} shard={}/{}", family.name, family.len(), shard.index, shard.count);
+    let comment =
+        format!("# family={} members={} shard={}/{}", family.name, family.len(), shard.index, shard.count);
     let mut done: Vec<usize> = Vec::new();
     if resume && out.exists() {
         let (d, torn) = existing(out, &header)?;
@@ -162,7 +163,8 @@ where
         std::fs::write(out, format!("{comment}\n{header}\n")).map_err(io(out))?;
     }
     done.sort_unstable();
-    let todo: Vec<usize> = (0..family.len()).filter(|&i| shard.contains(i) && done.binary_search(&i).is_err()).collect();
+    let todo: Vec<usize> =
+        (0..family.len()).filter(|&i| shard.contains(i) && done.binary_search(&i).is_err()).collect();
     let total = todo.len();
     let file = std::fs::OpenOptions::new().append(true).open(out).map_err(io(out))?;
     let writer = Mutex::new((file, 0usize, None::<std::io::Error>));
@@ -173,7 +175,16 @@ where
             Err(e) => columns
                 .iter()
                 .enumerate()
-                .map(|(k, c)| (c.to_string(), if k == 0 { format!("error: {}", e.to_string().replace(',', ";")) } else { String::new() }))
+                .map(|(k, c)| {
+                    (
+                        c.to_string(),
+                        if k == 0 {
+                            format!("error: {}", e.to_string().replace(',', ";"))
+                        } else {
+                            String::new()
+                        },
+                    )
+                })
                 .collect(),
         };
         debug_assert_eq!(row.len(), columns.len());
@@ -215,10 +226,10 @@ pub fn read_table(path: &Path) -> Result<SweepTable, SweepError> {
     let mut lines = text.lines();
     let comment = lines.next().unwrap_or("");
     let get = |key: &str| comment.split_whitespace().find_map(|t| t.strip_prefix(key)).map(str::to_string);
-    let family = get("family=").ok_or_else(|| SweepError::Mismatch { file: file.clone(), reason: "no `# family=` line".into() })?;
-    let members: usize = get("members=").and_then(|m| m.parse().ok()).ok_or_else(|| SweepError::Mismatch {
-        file: file.clone(),
-        reason: "no `members=` in the comment line".into(),
+    let family = get("family=")
+        .ok_or_else(|| SweepError::Mismatch { file: file.clone(), reason: "no `# family=` line".into() })?;
+    let members: usize = get("members=").and_then(|m| m.parse().ok()).ok_or_else(|| {
+        SweepError::Mismatch { file: file.clone(), reason: "no `members=` in the comment line".into() }
     })?;
     let header: Vec<String> = lines.next().unwrap_or("").split(',').map(str::to_string).collect();
     let mut rows = BTreeMap::new();
@@ -227,11 +238,15 @@ pub fn read_table(path: &Path) -> Result<SweepTable, SweepError> {
         if cols.len() != header.len() {
             continue;
         }
-        let idx: usize = cols[0]
-            .parse()
-            .map_err(|_| SweepError::Mismatch { file: file.clone(), reason: format!("bad index `{}`", cols[0]) })?;
+        let idx: usize = cols[0].parse().map_err(|_| SweepError::Mismatch {
+            file: file.clone(),
+            reason: format!("bad index `{}`", cols[0]),
+        })?;
         if rows.insert(idx, cols).is_some() {
-            return Err(SweepError::Mismatch { file: file.clone(), reason: format!("index {idx} appears twice") });
+            return Err(SweepError::Mismatch {
+                file: file.clone(),
+                reason: format!("index {idx} appears twice"),
+            });
         }
     }
     Ok(SweepTable { family, members, header, rows })
@@ -247,22 +262,35 @@ pub fn merge(inputs: &[&Path], out: &Path) -> Result<SweepTable, SweepError> {
             Some(m) => {
                 let file = p.display().to_string();
                 if t.header != m.header || t.family != m.family || t.members != m.members {
-                    return Err(SweepError::Mismatch { file, reason: "family, member count or columns differ from the first input".into() });
+                    return Err(SweepError::Mismatch {
+                        file,
+                        reason: "family, member count or columns differ from the first input".into(),
+                    });
                 }
                 for (k, v) in t.rows {
                     if m.rows.insert(k, v).is_some() {
-                        return Err(SweepError::Mismatch { file, reason: format!("index {k} appears in more than one input") });
+                        return Err(SweepError::Mismatch {
+                            file,
+                            reason: format!("index {k} appears in more than one input"),
+                        });
                     }
                 }
             }
         }
     }
-    let m = merged.ok_or_else(|| SweepError::Mismatch { file: out.display().to_string(), reason: "no inputs".into() })?;
+    let m = merged.ok_or_else(|| SweepError::Mismatch {
+        file: out.display().to_string(),
+        reason: "no inputs".into(),
+    })?;
     let missing: Vec<usize> = (0..m.members).filter(|i| !m.rows.contains_key(i)).take(10).collect();
     if !missing.is_empty() {
         return Err(SweepError::Mismatch {
             file: out.display().to_string(),
-            reason: format!("incomplete: {} of {} members present, first missing {missing:?}", m.rows.len(), m.members),
+            reason: format!(
+                "incomplete: {} of {} members present, first missing {missing:?}",
+                m.rows.len(),
+                m.members
+            ),
         });
     }
     let mut text = format!("# family={} members={} shard=0/1\n{}\n", m.family, m.members, m.header.join(","));

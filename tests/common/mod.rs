@@ -40,10 +40,8 @@ pub fn temp_dir(tag: &str) -> std::path::PathBuf {
 
 /// Run the `cuspidal` binary; returns (exit code, stdout, stderr).
 pub fn run_cli(args: &[&str]) -> (i32, String, String) {
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_cuspidal"))
-        .args(args)
-        .output()
-        .expect("run cuspidal");
+    let out =
+        std::process::Command::new(env!("CARGO_BIN_EXE_cuspidal")).args(args).output().expect("run cuspidal");
     (
         out.status.code().unwrap_or(-1),
         String::from_utf8_lossy(&out.stdout).into_owned(),
@@ -71,8 +69,18 @@ pub fn to_mdh_toml(r: &Robot) -> String {
         r.name,
         format!("{:?}", r.task).to_lowercase(),
         r.char_length,
-        r.base.pos.x, r.base.pos.y, r.base.pos.z, brpy[0], brpy[1], brpy[2],
-        tool.pos.x, tool.pos.y, tool.pos.z, rpy[0], rpy[1], rpy[2]
+        r.base.pos.x,
+        r.base.pos.y,
+        r.base.pos.z,
+        brpy[0],
+        brpy[1],
+        brpy[2],
+        tool.pos.x,
+        tool.pos.y,
+        tool.pos.z,
+        rpy[0],
+        rpy[1],
+        rpy[2]
     );
     for i in 0..n {
         let j = &r.joints[i];
@@ -88,9 +96,23 @@ pub fn to_mdh_toml(r: &Robot) -> String {
             "[[joints]]\na = {a:?}\nalpha = {alpha:?}\nd = {:?}\noffset = {:?}\nsign = {:?}\n{lim}\
              qd_max = {:?}\nqdd_max = {:?}\njerk_max = {:?}\ntau_max = {:?}\nmass = {:?}\n\
              com = [{:?}, {:?}, {:?}]\ninertia = [{:?}, {:?}, {:?}, {:?}, {:?}, {:?}]\n",
-            rows[i].d, rows[i].offset, j.sign, l.qd_max, l.qdd_max, l.jerk_max, l.tau_max, m.mass,
-            m.com.x, m.com.y, m.com.z,
-            m.inertia[(0, 0)], m.inertia[(0, 1)], m.inertia[(0, 2)], m.inertia[(1, 1)], m.inertia[(1, 2)], m.inertia[(2, 2)]
+            rows[i].d,
+            rows[i].offset,
+            j.sign,
+            l.qd_max,
+            l.qdd_max,
+            l.jerk_max,
+            l.tau_max,
+            m.mass,
+            m.com.x,
+            m.com.y,
+            m.com.z,
+            m.inertia[(0, 0)],
+            m.inertia[(0, 1)],
+            m.inertia[(0, 2)],
+            m.inertia[(1, 1)],
+            m.inertia[(1, 2)],
+            m.inertia[(2, 2)]
         );
     }
     s

@@ -135,7 +135,6 @@ pub struct Deflation {
     pub keep: usize,
 }
 
-
 /// Row-major copy of a 12 x 12 matrix.
 fn rows_of(m: &SMatrix<f64, 12, 12>) -> [[f64; 12]; 12] {
     std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)]))
@@ -212,7 +211,9 @@ impl Formulation {
                 t = t.mul(&dh.link(i, th));
             }
             let pen = self.pencil(&t);
-            SMatrix::<C, 12, 12>::from_fn(|r, c| C::new(pen.s[0][(r, c)] - pen.s[2][(r, c)], pen.s[1][(r, c)]))
+            SMatrix::<C, 12, 12>::from_fn(|r, c| {
+                C::new(pen.s[0][(r, c)] - pen.s[2][(r, c)], pen.s[1][(r, c)])
+            })
         };
         let (m1, m2) = (sample(1), sample(2));
         let mut st = SMatrix::<C, 24, 12>::zeros();

@@ -309,7 +309,8 @@ fn clusters(roots: &[Root], gap: f64) -> Vec<(f64, usize)> {
     let mut a: Vec<f64> = roots.iter().map(|r| wrap_to_pi(r.psi3)).collect();
     a.sort_by(f64::total_cmp);
     // Start after the largest circular gap, so no cluster straddles the start.
-    let gaps: Vec<f64> = (0..n).map(|i| if i + 1 < n { a[i + 1] - a[i] } else { a[0] + 2.0 * PI - a[n - 1] }).collect();
+    let gaps: Vec<f64> =
+        (0..n).map(|i| if i + 1 < n { a[i + 1] - a[i] } else { a[0] + 2.0 * PI - a[n - 1] }).collect();
     let start = (0..n).max_by(|&i, &j| gaps[i].total_cmp(&gaps[j])).map_or(0, |i| (i + 1) % n);
     let mut out = Vec::new();
     let mut i = 0;
@@ -380,7 +381,14 @@ impl General6r<'_> {
     fn solve_raw(&self, target: &Frame, settings: &IkSettings) -> Vec<[f64; 6]> {
         let mut out: Vec<[f64; 6]> = Vec::new();
         for mut q in self.candidates(target) {
-            let r = polish::polish(self.robot, &mut q, target, settings.tol_residual, settings.max_polish_iter, 0.5);
+            let r = polish::polish(
+                self.robot,
+                &mut q,
+                target,
+                settings.tol_residual,
+                settings.max_polish_iter,
+                0.5,
+            );
             if r <= settings.tol_residual {
                 let q: [f64; 6] = std::array::from_fn(|i| wrap_to_pi(q[i]));
                 if !out.iter().any(|s| torus_distance(s, &q) < settings.tol_dedupe) {

@@ -11,6 +11,14 @@ use crate::math::{rotation_angle, Frame};
 use crate::robot::Robot;
 use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
 
+/// A polished configuration counts as converged when the Newton correction is below this (rad)
+/// ...
+pub const STEP_TOL: f64 = 1e-9;
+/// ... or when no step decreases the residual any more and it is below this fraction of the
+/// tolerance: at an exactly double root the Newton correction cannot shrink below about the
+/// square root of the rounding error.
+pub const STUCK_FRACTION: f64 = 1e-2;
+
 /// Rotation vector (axis times angle, rad) of a rotation matrix, robust near 0 and pi.
 pub fn log_so3(r: &Matrix3<f64>) -> Vector3<f64> {
     let v = Vector3::new(r[(2, 1)] - r[(1, 2)], r[(0, 2)] - r[(2, 0)], r[(1, 0)] - r[(0, 1)]);
@@ -73,10 +81,15 @@ fn step(jm: &Matrix6<f64>, e: &Vector6<f64>) -> Vector6<f64> {
     svd.solve(e, 1e-12 * smax.max(1e-300)).unwrap_or_else(|_| Vector6::zeros())
 }
 
-/// Newton-polish `q` (rad) in place towards `target`; returns the final residual.
+/// Newton-polish `q` (rad) in place towards `target`; returns the final residual, or
+/// `f64::INFINITY` if it did not converge.
 ///
-/// At most `max_iter` steps; a step longer than `max_step` rad (max-norm) is scaled down.
-/// Stops early once the residual is below `tol / 100` or stops decreasing after reaching `tol`.
+/// At most `max_iter` steps; a step longer than `max_step` rad (max-norm) is scaled down and
+/// halved (up to 4 times) until the residual decreases. Converged means: residual `<= tol`
+/// *and* the next Newton correction below [`STEP_TOL`] rad (or no decrease possible with the
+/// residual below [`STUCK_FRACTION`] `* tol`), so that a point in the flat valley
+/// between two nearly coincident roots (where the residual can be below `tol` far from either
+/// root) is not taken for a solution; the iteration goes on to one of the roots.
 pub fn polish(
     robot: &Robot,
     q: &mut [f64; 6],
@@ -91,7 +104,7 @@ pub fn polish(
 /// Result of [`polish_budgeted`].
 #[derive(Clone, Copy, Debug)]
 pub struct Polished {
-    /// Final residual (m or rad).
+    /// Final residual (m or rad); `f64::INFINITY` if not converged.
     pub residual: f64,
     /// Residual of the start.
     pub initial: f64,
@@ -132,32 +145,47 @@ fn polish_from(
         Some((poor, k)) if r0 > poor => max_iter.min(k),
         _ => max_iter,
     };
-    for _ in 0..max_iter {
-        if res <= tol * 1e-2 {
-            break;
-        }
+    let mut converged = false;
+    for it in 0..=max_iter {
         let mut dq = step(&jm, &e);
         let m = dq.amax();
         if !m.is_finite() {
             break;
         }
+        if res <= tol && m <= STEP_TOL {
+            converged = true;
+            break;
+        }
+        if it == max_iter {
+            break;
+        }
         if m > max_step {
             dq *= max_step / m;
         }
-        let mut qn = *q;
-        for i in 0..6 {
-            qn[i] += dq[i];
+        // Backtracking on the residual.
+        let mut alpha = 1.0;
+        let mut moved = false;
+        for _ in 0..4 {
+            let qn: [f64; 6] = std::array::from_fn(|i| q[i] + alpha * dq[i]);
+            let (en, rn, jn) = error(robot, &qn, target);
+            if rn < res {
+                *q = qn;
+                e = en;
+                res = rn;
+                jm = jn;
+                moved = true;
+                break;
+            }
+            alpha *= 0.5;
         }
-        let (en, rn, jn) = error(robot, &qn, target);
-        if rn >= res && res <= tol {
+        if !moved {
+            // No step decreases the residual: at the rounding floor of an ill-conditioned
+            // (e.g. exactly double) root if the residual is tiny, else stuck.
+            converged = res <= tol * STUCK_FRACTION;
             break;
         }
-        *q = qn;
-        e = en;
-        res = rn;
-        jm = jn;
     }
-    (res, r0, jm)
+    (if converged { res } else { f64::INFINITY }, r0, jm)
 }
 
 /// If the geometric Jacobian at `q` (linear rows scaled by `1 / char_length`) has
