@@ -356,7 +356,7 @@ fn roadmap_joins_iks_of_one_aspect() {
     };
     let m = Roadmap::build(&r, &s).unwrap();
     let mut comps = m.components();
-    comps.sort_by(|a, b| b.nodes.cmp(&a.nodes));
+    comps.sort_by_key(|c| std::cmp::Reverse(c.nodes));
     let total: u64 = comps.iter().map(|c| c.nodes).sum();
     assert!(comps[0].nodes + comps[1].nodes > total * 9 / 10);
     assert_ne!(comps[0].sign, comps[1].sign);

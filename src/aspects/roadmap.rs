@@ -8,8 +8,8 @@
 //! check runs lazily when a path query uses the edge ([`AspectMap::path`]): a failing edge is
 //! removed for good, the components are recomputed and A* runs again.
 //!
-//! The nearest-neighbour search is a parallel brute-force scan, `O(N^2)`: fine up to a few
-//! ten thousand samples.
+//! Nearest neighbours come from a kd-tree with minimum-image distances on periodic joints
+//! (bounding boxes are compared with the query and its images shifted by `2 pi`).
 
 use super::certified::DetBound;
 use super::path::{self, PathResult, PathSettings, PathStatus, SearchGraph, SegmentChecker, SegmentStatus};
@@ -109,29 +109,22 @@ impl Roadmap {
         }
         let nodes = signs.len();
         let kk = settings.roadmap_k.min(nodes.saturating_sub(1));
-        // k nearest neighbours of the same sign.
-        let knn: Vec<Vec<u32>> = (0..nodes)
-            .into_par_iter()
-            .map(|i| {
-                let a = &samples[i * n..(i + 1) * n];
-                let mut best: Vec<(f64, u32)> = Vec::with_capacity(kk + 1);
-                let mut d = [0.0; MAX_JOINTS];
-                for j in 0..nodes {
-                    if j == i || signs[j] != signs[i] {
-                        continue;
-                    }
-                    let d2 = shortest(&periodic, a, &samples[j * n..(j + 1) * n], &mut d[..n]);
-                    if best.len() < kk || d2 < best[best.len() - 1].0 {
-                        let pos = best.partition_point(|e| e.0 <= d2);
-                        best.insert(pos, (d2, j as u32));
-                        if best.len() > kk {
-                            best.pop();
-                        }
-                    }
-                }
-                best.into_iter().map(|e| e.1).collect()
-            })
-            .collect();
+        // k nearest neighbours of the same sign (one kd-tree per sign).
+        let mut knn: Vec<Vec<u32>> = vec![Vec::new(); nodes];
+        for sign in [1i8, -1] {
+            let ids: Vec<u32> = (0..nodes as u32).filter(|&v| signs[v as usize] == sign).collect();
+            if ids.len() < 2 {
+                continue;
+            }
+            let tree = KdTree::build(&samples, n, &periodic, ids.clone());
+            let found: Vec<Vec<u32>> = ids
+                .par_iter()
+                .map(|&v| tree.nearest(&samples, &samples[v as usize * n..(v as usize + 1) * n], kk, v))
+                .collect();
+            for (&v, f) in ids.iter().zip(found) {
+                knn[v as usize] = f;
+            }
+        }
         let mut edges: Vec<(u32, u32)> = knn
             .iter()
             .enumerate()
@@ -480,5 +473,160 @@ impl AspectMap for Roadmap {
             *id = self.comp_of(*node);
         }
         Ok(r)
+    }
+}
+
+/// A kd-tree over node configurations for k-nearest-neighbour queries with the metric of
+/// [`shortest`] (Euclidean, periodic joints by their shortest difference).
+struct KdTree<'a> {
+    n: usize,
+    periodic: &'a [bool],
+    /// Node ids, reordered so every tree node owns a contiguous range.
+    ids: Vec<u32>,
+    /// Tree nodes: (range start, range end, left child, right child, box lo, box hi); leaves
+    /// have no children (`usize::MAX`).
+    nodes: Vec<KdNode>,
+}
+
+struct KdNode {
+    start: usize,
+    end: usize,
+    left: usize,
+    right: usize,
+    lo: [f64; MAX_JOINTS],
+    hi: [f64; MAX_JOINTS],
+}
+
+const LEAF: usize = 12;
+
+impl<'a> KdTree<'a> {
+    fn build(samples: &[f64], n: usize, periodic: &'a [bool], ids: Vec<u32>) -> KdTree<'a> {
+        let mut t = KdTree { n, periodic, ids, nodes: Vec::new() };
+        let len = t.ids.len();
+        t.split(samples, 0, len);
+        t
+    }
+
+    fn split(&mut self, samples: &[f64], start: usize, end: usize) -> usize {
+        let n = self.n;
+        let mut lo = [f64::INFINITY; MAX_JOINTS];
+        let mut hi = [f64::NEG_INFINITY; MAX_JOINTS];
+        for &v in &self.ids[start..end] {
+            for j in 0..n {
+                let x = samples[v as usize * n + j];
+                lo[j] = lo[j].min(x);
+                hi[j] = hi[j].max(x);
+            }
+        }
+        let me = self.nodes.len();
+        self.nodes.push(KdNode { start, end, left: usize::MAX, right: usize::MAX, lo, hi });
+        if end - start <= LEAF {
+            return me;
+        }
+        let dim = (0..n).max_by(|&a, &b| (hi[a] - lo[a]).total_cmp(&(hi[b] - lo[b]))).unwrap_or(0);
+        let mid = (start + end) / 2;
+        self.ids[start..end].select_nth_unstable_by(mid - start, |&a, &b| {
+            samples[a as usize * n + dim].total_cmp(&samples[b as usize * n + dim])
+        });
+        let l = self.split(samples, start, mid);
+        let r = self.split(samples, mid, end);
+        self.nodes[me].left = l;
+        self.nodes[me].right = r;
+        me
+    }
+
+    /// Squared minimum-image distance from `q` to the box of tree node `t`.
+    fn box_dist2(&self, t: usize, q: &[f64]) -> f64 {
+        let node = &self.nodes[t];
+        let mut d2 = 0.0;
+        for j in 0..self.n {
+            let gap = |x: f64| {
+                if x < node.lo[j] {
+                    node.lo[j] - x
+                } else if x > node.hi[j] {
+                    x - node.hi[j]
+                } else {
+                    0.0
+                }
+            };
+            let mut d = gap(q[j]);
+            if self.periodic[j] {
+                d = d.min(gap(q[j] + 2.0 * PI)).min(gap(q[j] - 2.0 * PI));
+            }
+            d2 += d * d;
+        }
+        d2
+    }
+
+    /// The `k` nearest ids to `q`, excluding `skip`, nearest first.
+    fn nearest(&self, samples: &[f64], q: &[f64], k: usize, skip: u32) -> Vec<u32> {
+        let n = self.n;
+        let mut best: Vec<(f64, u32)> = Vec::with_capacity(k + 1);
+        let mut stack = vec![0usize];
+        let mut d = [0.0; MAX_JOINTS];
+        while let Some(t) = stack.pop() {
+            let bound = if best.len() < k { f64::INFINITY } else { best[best.len() - 1].0 };
+            if self.box_dist2(t, q) >= bound {
+                continue;
+            }
+            let node = &self.nodes[t];
+            if node.left == usize::MAX {
+                for &v in &self.ids[node.start..node.end] {
+                    if v == skip {
+                        continue;
+                    }
+                    let d2 = shortest(
+                        self.periodic,
+                        q,
+                        &samples[v as usize * n..(v as usize + 1) * n],
+                        &mut d[..n],
+                    );
+                    if best.len() < k || d2 < best[best.len() - 1].0 {
+                        let pos = best.partition_point(|e| e.0 <= d2);
+                        best.insert(pos, (d2, v));
+                        best.truncate(k);
+                    }
+                }
+            } else {
+                // Visit the nearer child first.
+                let (a, b) = (node.left, node.right);
+                if self.box_dist2(a, q) <= self.box_dist2(b, q) {
+                    stack.push(b);
+                    stack.push(a);
+                } else {
+                    stack.push(a);
+                    stack.push(b);
+                }
+            }
+        }
+        best.into_iter().map(|e| e.1).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The kd-tree returns the same neighbours as a brute-force scan (periodic and non-periodic
+    /// joints mixed, 2000 points in 4D, seed 9).
+    #[test]
+    fn kdtree_matches_brute_force() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let n = 4;
+        let periodic = vec![true, false, true, false];
+        let pts: Vec<f64> = (0..2000 * n).map(|_| rng.random_range(-PI..PI)).collect();
+        let tree = KdTree::build(&pts, n, &periodic, (0..2000).collect());
+        let mut d = [0.0; MAX_JOINTS];
+        for v in (0..2000u32).step_by(37) {
+            let q = &pts[v as usize * n..(v as usize + 1) * n];
+            let got = tree.nearest(&pts, q, 8, v);
+            let mut all: Vec<(f64, u32)> = (0..2000u32)
+                .filter(|&w| w != v)
+                .map(|w| (shortest(&periodic, q, &pts[w as usize * n..(w as usize + 1) * n], &mut d[..n]), w))
+                .collect();
+            all.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let want: Vec<u32> = all[..8].iter().map(|e| e.1).collect();
+            assert_eq!(got, want);
+        }
     }
 }

@@ -335,7 +335,7 @@ pub fn aspects_cmd(a: AspectsArgs) -> Result<ExitCode> {
     let npos = comps.iter().filter(|c| c.sign > 0).count();
     let nneg = comps.len() - npos;
     let mut sorted: Vec<&Component> = comps.iter().collect();
-    sorted.sort_by(|x, y| y.nodes.cmp(&x.nodes));
+    sorted.sort_by_key(|c| std::cmp::Reverse(c.nodes));
     if let Some(png) = &a.png {
         let Aspects::Grid(g) = &map else {
             bail!("--png needs the grid sampler");

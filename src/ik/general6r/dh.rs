@@ -126,7 +126,6 @@ impl DhChain {
         z[0] = lines[0].1;
         x[0] = x[1];
         o[0] = foot[1];
-        foot[1] = o[0];
         z[6] = z[5];
         x[6] = x[5];
         o[6] = o[5];

@@ -40,6 +40,8 @@
 //! least-squares solution of the 14 equations gives `(c1, s1, c2, s2)`, and the loop gives
 //! `phi_6`.
 
+#![allow(clippy::needless_range_loop)]
+
 use super::dh::{dh_const, DhChain};
 use super::eig::Lu;
 use crate::math::Frame;
@@ -207,7 +209,8 @@ impl Formulation {
             for i in 0..6 {
                 x ^= x >> 29;
                 x = x.wrapping_mul(0xbf58_476d_1ce4_e5b9);
-                let th = (x >> 11) as f64 / (1u64 << 53) as f64 * 6.283 - 3.1415;
+                let th =
+                    (x >> 11) as f64 / (1u64 << 53) as f64 * std::f64::consts::TAU - std::f64::consts::PI;
                 t = t.mul(&dh.link(i, th));
             }
             let pen = self.pencil(&t);

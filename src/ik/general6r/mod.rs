@@ -6,28 +6,47 @@
 //!    treated alike.
 //! 2. [`elim`]: the Raghavan–Roth / Manocha–Canny elimination, written numerically, for one
 //!    *formulation* (which joints play the roles 1..6 of the closure loop, possibly reversed):
-//!    14 equations, joints 1 and 2 eliminated linearly, joints 4 and 5 half-angle substituted,
-//!    a dialytic 12 x 12 matrix quadratic in `t3 = tan((phi_3 - delta_3) / 2)` (a Moebius
-//!    reparameterisation with a seeded offset `delta_3`, so no solution sits at infinity).
-//! 3. Its roots: either the 24 x 24 companion pencil solved by faer's QZ
-//!    ([`RootMethod::Qz`]), or the determinant of the quadratic as a trigonometric polynomial
-//!    of degree at most 12 in the half-angle, interpolated exactly from 32 samples and rooted on
-//!    the circle ([`RootMethod::Eig`], the default: the same roots, several times faster than
-//!    faer's QZ at this size). Null vectors give joints 4, 5; back-substitution gives 1, 2, 6.
-//! 4. Every candidate is Newton-polished on the full pose equations ([`polish`]); only
-//!    residuals `<= tol_residual` are kept, deduplicated on the torus. Near singular solutions
-//!    a second Newton search along the Jacobian null direction recovers a close partner that a
-//!    near-double root may hide.
+//!    14 equations whose coefficients are obtained by exact trigonometric interpolation, joints
+//!    1 and 2 eliminated linearly (left null space of their 14 x 8 coefficient matrix), joints
+//!    4 and 5 half-angle substituted, a dialytic 12 x 12 matrix quadratic in
+//!    `t3 = tan((phi_3 - delta_3) / 2)` (a Moebius reparameterisation with a seeded offset
+//!    `delta_3`, so no solution sits at infinity).
+//! 3. Its roots, either
+//!    - [`RootMethod::Qz`]: the 24 x 24 companion pencil solved by faer's generalized
+//!      eigensolver (QZ), or
+//!    - [`RootMethod::Eig`] (default, same roots, about 30 times faster at this size): a second
+//!      Moebius shift that makes the leading coefficient well conditioned, the monic 24 x 24
+//!      companion matrix, the pose-independent invariant subspace of the spurious eigenvalues
+//!      `t3 = +-i` (the factor `(1 + t3^2)^4` of the determinant) removed by an orthogonal
+//!      projection computed once per robot ([`elim::Deflation`]: 16 x 16 for the CRX and the
+//!      Jacos, 12 x 12 for the UR10), and a Francis double-shift QR iteration ([`eig`]).
 //!
-//! # Singular formulations
-//! Special geometries (intersecting or parallel axes, spherical wrists) make some
-//! formulations degenerate: the pencil is singular, the eliminated monomials are dependent, or
-//! two solutions share the role-3 angle (a double eigenvalue with a two-dimensional null space,
-//! e.g. the wrist flip of a spherical wrist when joint 3 plays role 3). The formulation is
-//! therefore chosen per robot geometry by a seeded self-test over the 24 formulations (cyclic
-//! shift, direction, dialytic multiplier): the first one whose elimination recovers every one of
-//! 16 random configurations from their FK is used (cached per DH table). If none passes, every
-//! formulation that recovers at least one is used together.
+//!    Null vectors give joints 4 and 5; roots closer than `CLUSTER_GAP` (1e-2 rad) (two solutions
+//!    sharing the role-3 angle, whose null vectors mix) are separated by the shift structure of
+//!    the monomial vectors ([`elim::Pencil::cluster_roots`]); back-substitution gives joints 1,
+//!    2 (least squares of the 14 equations) and 6 (the loop).
+//! 4. Every candidate is Newton-polished on the full pose equations ([`polish`]); only
+//!    converged points with residual `<= tol_residual` are kept, deduplicated on the torus.
+//!    Near singular solutions (`sigma_min < 1e-3 sigma_max`) a Newton search along the
+//!    Jacobian null direction recovers a close partner that a near-double root may hide.
+//!
+//! # Singular formulations and nearly singular pencils
+//! Special geometries (intersecting or parallel axes, spherical wrists) make most
+//! formulations degenerate: the pencil is singular (`det` vanishes identically), or two
+//! solutions share the role-3 angle for every pose (e.g. the wrist flip of a spherical wrist
+//! when an arm joint plays role 3). The formulation is therefore chosen per robot geometry by
+//! a seeded self-test over the 24 formulations (cyclic shift, direction, dialytic multiplier),
+//! best candidates first: the first one whose elimination recovers each of 16 random
+//! configurations from their FK is used (cached per DH table). If none passes, every
+//! formulation that recovers at least one is used together. For the bundled robots the winner
+//! has roles 1, 2 = the joints 6 and 1 next to the target (forward chain for the CRX, UR10 and
+//! j2n6, reversed for the j2s6), see the test `chosen_formulations`.
+//!
+//! A regular formulation can still become *nearly* singular at particular poses (for the CRX
+//! about 0.3 % of random poses, e.g. close to poses where pairs of solutions share joints 2
+//! and 3): there the null vectors are unreliable. This is detected from the pivots of the
+//! leading coefficient (`NEAR_SINGULAR_PIVOT`), and then two slightly moved poses are solved
+//! as well and their solutions Newton-polished back onto the target.
 
 pub mod dh;
 pub mod eig;
@@ -245,6 +264,12 @@ impl<'r> General6r<'r> {
             }
         };
         let mut jacs: Vec<nalgebra::Matrix6<f64>> = Vec::with_capacity(16);
+        let budget = polish::Budget {
+            max_iter: settings.max_polish_iter,
+            max_step: 0.5,
+            poor_start: POOR_START,
+            poor_iter: POOR_ITER,
+        };
         let (mut cands, min_pivot) = self.candidates_info(target);
         if min_pivot < NEAR_SINGULAR_PIVOT {
             // Nearly singular pencil (the pose is close to one where the elimination
@@ -254,16 +279,7 @@ impl<'r> General6r<'r> {
             }
         }
         for mut q in cands {
-            let p = polish::polish_budgeted(
-                self.robot,
-                &mut q,
-                target,
-                tol,
-                settings.max_polish_iter,
-                0.5,
-                POOR_START,
-                POOR_ITER,
-            );
+            let p = polish::polish_budgeted(self.robot, &mut q, target, tol, &budget);
             if p.residual <= tol && add(q, &mut out) {
                 jacs.push(p.jacobian);
             }

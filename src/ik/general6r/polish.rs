@@ -112,21 +112,36 @@ pub struct Polished {
     pub jacobian: Matrix6<f64>,
 }
 
-/// [`polish`] with a cheaper budget for poor starts: when the initial residual exceeds
-/// `poor_start`, at most `poor_iter` steps are taken. Returns `(final residual, initial
-/// residual)`.
+/// Iteration budget of [`polish_budgeted`].
+#[derive(Clone, Copy, Debug)]
+pub struct Budget {
+    /// Newton steps at most.
+    pub max_iter: usize,
+    /// Longest step (rad, max-norm).
+    pub max_step: f64,
+    /// A start with a residual above this (m or rad) is "poor"...
+    pub poor_start: f64,
+    /// ... and gets at most this many steps.
+    pub poor_iter: usize,
+}
+
+/// [`polish`] with a cheaper budget for poor starts (see [`Budget`]).
 pub fn polish_budgeted(
     robot: &Robot,
     q: &mut [f64; 6],
     target: &Frame,
     tol: f64,
-    max_iter: usize,
-    max_step: f64,
-    poor_start: f64,
-    poor_iter: usize,
+    budget: &Budget,
 ) -> Polished {
-    let (residual, initial, jacobian) =
-        polish_from(robot, q, target, tol, max_iter, max_step, Some((poor_start, poor_iter)));
+    let (residual, initial, jacobian) = polish_from(
+        robot,
+        q,
+        target,
+        tol,
+        budget.max_iter,
+        budget.max_step,
+        Some((budget.poor_start, budget.poor_iter)),
+    );
     Polished { residual, initial, jacobian }
 }
 
