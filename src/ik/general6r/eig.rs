@@ -95,6 +95,7 @@ fn hessenberg<const N: usize>(a: &mut [[f64; N]; N], n: usize) {
 /// iterations per eigenvalue or the block has non-finite entries.
 pub fn eigenvalues<const N: usize>(a: &mut [[f64; N]; N], n: usize) -> Option<([f64; N], [f64; N])> {
     debug_assert!(n <= N);
+    let n = n.min(N);
     if a.iter().take(n).any(|row| row.iter().take(n).any(|v| !v.is_finite())) {
         return None;
     }
@@ -235,24 +236,42 @@ pub fn eigenvalues<const N: usize>(a: &mut [[f64; N]; N], n: usize) -> Option<([
                     let zz = r / s;
                     q /= p;
                     r /= p;
-                    for j in k..=n {
-                        let mut pp = a[k][j] + q * a[k + 1][j];
-                        if k != n - 1 {
-                            pp += r * a[k + 2][j];
-                            a[k + 2][j] -= pp * zz;
+                    // Row transformation on rows k, k+1 (, k+2), columns k..=n.
+                    let (head, tail) = a.split_at_mut(k + 1);
+                    let rk = &mut head[k][k..=n];
+                    if k != n - 1 {
+                        let (r1, r2) = tail.split_at_mut(1);
+                        let rk1 = &mut r1[0][k..=n];
+                        let rk2 = &mut r2[0][k..=n];
+                        for ((x0, x1), x2) in rk.iter_mut().zip(rk1.iter_mut()).zip(rk2.iter_mut()) {
+                            let pp = *x0 + q * *x1 + r * *x2;
+                            *x2 -= pp * zz;
+                            *x1 -= pp * yy;
+                            *x0 -= pp * xx;
                         }
-                        a[k + 1][j] -= pp * yy;
-                        a[k][j] -= pp * xx;
+                    } else {
+                        let rk1 = &mut tail[0][k..=n];
+                        for (x0, x1) in rk.iter_mut().zip(rk1.iter_mut()) {
+                            let pp = *x0 + q * *x1;
+                            *x1 -= pp * yy;
+                            *x0 -= pp * xx;
+                        }
                     }
+                    // Column transformation on columns k, k+1 (, k+2), rows l..=mmin.
                     let mmin = if n < k + 3 { n } else { k + 3 };
-                    for i in l..=mmin {
-                        let mut pp = xx * a[i][k] + yy * a[i][k + 1];
+                    for row in a[l..=mmin].iter_mut() {
                         if k != n - 1 {
-                            pp += zz * a[i][k + 2];
-                            a[i][k + 2] -= pp * r;
+                            let c = &mut row[k..k + 3];
+                            let pp = xx * c[0] + yy * c[1] + zz * c[2];
+                            c[2] -= pp * r;
+                            c[1] -= pp * q;
+                            c[0] -= pp;
+                        } else {
+                            let c = &mut row[k..k + 2];
+                            let pp = xx * c[0] + yy * c[1];
+                            c[1] -= pp * q;
+                            c[0] -= pp;
                         }
-                        a[i][k + 1] -= pp * q;
-                        a[i][k] -= pp;
                     }
                 }
                 k += 1;

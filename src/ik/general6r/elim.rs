@@ -131,8 +131,11 @@ pub struct Formulation {
 /// `W^T C W` (16 x 16 in the generic case).
 #[derive(Clone, Debug)]
 pub struct Deflation {
-    /// Orthonormal basis of the complement of the spurious subspace (first `keep` columns).
-    w: SMatrix<f64, 24, 24>,
+    /// Orthonormal basis of the complement of the spurious subspace (first `keep` columns),
+    /// row-major.
+    w: [[f64; 24]; 24],
+    /// `W_t^T W_b` (top and bottom 12 rows of `W`), `keep x keep`.
+    wtb: [[f64; 24]; 24],
     /// Dimension kept (24 - 2 * spurious nullity).
     pub keep: usize,
 }
@@ -263,14 +266,20 @@ impl Formulation {
         }
         let q = qr.q();
         let keep = 24 - 2 * d;
-        let mut w = SMatrix::<f64, 24, 24>::zeros();
-        w.fixed_columns_mut::<24>(0).copy_from(&q);
-        // Move the complement (columns 2d..24) to the front.
-        let mut wc = SMatrix::<f64, 24, 24>::zeros();
-        for c in 0..keep {
-            wc.set_column(c, &w.column(2 * d + c));
+        // The complement (columns 2d..24), row-major, first.
+        let mut w = [[0.0f64; 24]; 24];
+        for (r, row) in w.iter_mut().enumerate() {
+            for c in 0..keep {
+                row[c] = q[(r, 2 * d + c)];
+            }
         }
-        Some(Deflation { w: wc, keep })
+        let mut wtb = [[0.0f64; 24]; 24];
+        for i in 0..keep {
+            for j in 0..keep {
+                wtb[i][j] = (0..12).map(|r| w[r][i] * w[12 + r][j]).sum();
+            }
+        }
+        Some(Deflation { w, wtb, keep })
     }
 
     /// Dimension of the eigenproblem after removing the spurious eigenvalues (24 if none).
@@ -587,10 +596,25 @@ impl Pencil<'_> {
     /// leading coefficient used (near 0 for a nearly singular pencil), `None` if every leading
     /// coefficient is numerically singular (singular pencil) or the QR iteration failed.
     pub fn roots_eig(&self, real_tol: f64, out: &mut Vec<Root>) -> Option<f64> {
+        let (q, psis) = self.eig_angles(&self.s, true, real_tol)?;
+        for (psi, real) in psis {
+            out.push(Root { psi3: psi, v: self.null_vector(psi), real });
+        }
+        Some(q)
+    }
+
+    /// The real root angles `(psi, exactly real)` of the quadratic with coefficients `s` (see
+    /// [`Pencil::roots_eig`]), and the pivot ratio of the leading coefficient used.
+    fn eig_angles(
+        &self,
+        s: &[SMatrix<f64, 12, 12>; 3],
+        deflate: bool,
+        real_tol: f64,
+    ) -> Option<(f64, Vec<(f64, bool)>)> {
         use std::f64::consts::PI;
-        let a = (self.s[0] + self.s[2]) * 0.5;
-        let b = (self.s[0] - self.s[2]) * 0.5;
-        let c = self.s[1] * 0.5;
+        let a = (s[0] + s[2]) * 0.5;
+        let b = (s[0] - s[2]) * 0.5;
+        let c = s[1] * 0.5;
         let mut best: Option<(f64, f64, Lu<12>)> = None;
         for k in 0..8 {
             let psi0 = 0.3 + PI * k as f64 / 8.0;
@@ -612,50 +636,54 @@ impl Pencil<'_> {
         let (sn, cs) = psi0.sin_cos();
         let bp = b * cs + c * sn;
         let cp = c * cs - b * sn;
-        // [K0 K1] = L^-1 [F(psi0), 2 C'] (monic quadratic u^2 + K1 u + K0); kk[col][row].
         let f0 = a + bp;
-        let mut kk = [[0.0f64; 12]; 24];
-        for (j, col) in kk.iter_mut().enumerate() {
-            for i in 0..12 {
-                col[i] = if j < 12 { f0[(i, j)] } else { 2.0 * cp[(i, j - 12)] };
-            }
-            if !lu.solve(col) {
-                return None;
-            }
-        }
         let mut cm = [[0.0f64; 24]; 24];
-        let n = match &self.form.deflation {
+        let deflation = if deflate { self.form.deflation.as_ref() } else { None };
+        let n = match deflation {
             None => {
+                // [K0 K1] = L^-1 [F(psi0), 2 C'] (monic quadratic u^2 + K1 u + K0), and the
+                // companion matrix [0 I; -K0 -K1].
+                let mut col = [0.0f64; 12];
+                for j in 0..24 {
+                    for i in 0..12 {
+                        col[i] = if j < 12 { f0[(i, j)] } else { 2.0 * cp[(i, j - 12)] };
+                    }
+                    if !lu.solve(&mut col) {
+                        return None;
+                    }
+                    for i in 0..12 {
+                        cm[12 + i][j] = -col[i];
+                    }
+                }
                 for i in 0..12 {
                     cm[i][12 + i] = 1.0;
-                    for j in 0..24 {
-                        cm[12 + i][j] = -kk[j][i];
-                    }
                 }
                 24
             }
             Some(d) => {
-                // T = W^T C W with C = [0 I; -K0 -K1]: C W = [W_bottom; -[K0 K1] W].
+                // T = W^T C W with C = [0 I; -L^-1 F(psi0), -L^-1 2C'], W = [W_t; W_b]:
+                // T = W_t^T W_b - W_b^T L^-1 (F(psi0) W_t + 2 C' W_b).
                 let k = d.keep;
                 let w = &d.w;
-                let mut cw = [[0.0f64; 24]; 24]; // cw[col][row]
+                let mut x = [[0.0f64; 12]; 24]; // x[col][row]
                 for c in 0..k {
-                    for r in 0..12 {
-                        cw[c][r] = w[(12 + r, c)];
-                    }
+                    let xc = &mut x[c];
                     for r in 0..12 {
                         let mut acc = 0.0;
-                        for j in 0..24 {
-                            acc += kk[j][r] * w[(j, c)];
+                        for j in 0..12 {
+                            acc += f0[(r, j)] * w[j][c] + 2.0 * cp[(r, j)] * w[12 + j][c];
                         }
-                        cw[c][12 + r] = -acc;
+                        xc[r] = acc;
+                    }
+                    if !lu.solve(xc) {
+                        return None;
                     }
                 }
                 for i in 0..k {
                     for j in 0..k {
-                        let mut acc = 0.0;
-                        for r in 0..24 {
-                            acc += w[(r, i)] * cw[j][r];
+                        let mut acc = d.wtb[i][j];
+                        for r in 0..12 {
+                            acc -= w[12 + r][i] * x[j][r];
                         }
                         cm[i][j] = acc;
                     }
@@ -664,17 +692,68 @@ impl Pencil<'_> {
             }
         };
         let (wr, wi) = super::eig::eigenvalues(&mut cm, n)?;
+        let mut psis = Vec::with_capacity(n);
         for (re, im) in wr.iter().zip(wi.iter()).take(n) {
             if *im < 0.0 {
                 continue; // one of each conjugate pair
             }
             let mag = re.hypot(*im);
             if *im == 0.0 || *im <= real_tol * (1.0 + mag) {
-                let psi = psi0 + 2.0 * re.atan();
-                out.push(Root { psi3: psi, v: self.null_vector(psi), real: *im == 0.0 });
+                psis.push((psi0 + 2.0 * re.atan(), *im == 0.0));
             }
         }
-        Some(q)
+        Some((q, psis))
+    }
+
+    /// Roots of a (nearly) singular pencil, by a rank-completing perturbation (Hochstenbach,
+    /// Mehl and Plestenjak, SIAM J. Matrix Anal. Appl. 40, 2019): with `k` the number of
+    /// singular values below `1e-5 sigma_max` at generic angles (the deficiency of the normal
+    /// rank), `S(t) + U (D0 + D1 t + D2 t^2) V^T` with seeded random `U, V` (12 x k,
+    /// orthonormal) and diagonal `D_a` is regular and keeps the eigenvalues of the regular part.
+    /// Its real eigenvalues are candidates; at each, the null space of the *original* matrix
+    /// (`k` persistent directions plus the monomial vectors) is separated by
+    /// [`Pencil::cluster_roots`]. Several times slower than [`Pencil::roots_eig`]; used only
+    /// when that reports a nearly singular pencil.
+    pub fn roots_singular(&self, real_tol: f64, out: &mut Vec<Root>) {
+        let mut k = 12;
+        for psi in [0.7, 2.1, -2.3] {
+            let sv = self.at_angle(psi).singular_values();
+            let smax = sv.max();
+            k = k.min(sv.iter().filter(|x| **x < 1e-5 * smax).count());
+        }
+        let k = k.clamp(1, 4);
+        let mut seed = 0x1234_5678_9abc_def1u64;
+        let mut rnd = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let mut u = nalgebra::DMatrix::<f64>::from_fn(12, k, |_, _| rnd());
+        let mut v = nalgebra::DMatrix::<f64>::from_fn(12, k, |_, _| rnd());
+        u = u.qr().q();
+        v = v.qr().q();
+        let scale = self.s.iter().map(|m| m.norm()).fold(0.0, f64::max);
+        let mut sp = self.s;
+        for m in sp.iter_mut() {
+            let d =
+                nalgebra::DMatrix::<f64>::from_diagonal(&nalgebra::DVector::from_fn(k, |_, _| 1.0 + rnd()));
+            let p = &u * d * v.transpose() * scale;
+            for r in 0..12 {
+                for c in 0..12 {
+                    m[(r, c)] += p[(r, c)];
+                }
+            }
+        }
+        let Some((_, psis)) = self.eig_angles(&sp, false, real_tol) else {
+            return;
+        };
+        for (psi, _) in psis {
+            let sv = self.at_angle(psi).singular_values();
+            let smax = sv.max();
+            let small = sv.iter().filter(|x| **x < 1e-6 * smax).count();
+            self.cluster_roots(psi, small.max(k + 1).min(6), out);
+        }
     }
 
     /// Roots of a cluster of `k` nearly equal eigenvalues around `psi` (rad) whose null

@@ -35,10 +35,10 @@
 //! formulations degenerate: the pencil is singular (`det` vanishes identically), or two
 //! solutions share the role-3 angle for every pose (e.g. the wrist flip of a spherical wrist
 //! when an arm joint plays role 3). The formulation is therefore chosen per robot geometry by
-//! a seeded self-test over the 24 formulations (cyclic shift, direction, dialytic multiplier),
-//! best candidates first: the first one whose elimination recovers each of 16 random
-//! configurations from their FK is used (cached per DH table). If none passes, every
-//! formulation that recovers at least one is used together. For the bundled robots the winner
+//! a seeded self-test over the 24 formulations (cyclic shift, direction, dialytic multiplier)
+//! on 24 random configurations: of those recovering every configuration from its FK, the one
+//! finding the most solutions in total (see `calibrate`; cached per DH table). If none passes,
+//! every formulation that recovers at least one is used together. For the bundled robots the winner
 //! has roles 1, 2 = the joints 6 and 1 next to the target (forward chain for the CRX, UR10 and
 //! j2n6, reversed for the j2s6), see the test `chosen_formulations`.
 //!
@@ -101,13 +101,15 @@ const CLUSTER_GAP: f64 = 1e-2;
 /// to about 1e-8), while structural spurious roots (e.g. `q5 = 0` of a spherical wrist) start
 /// at 0.1 - 1 and only converge, if at all, to solutions already found.
 const POOR_START: f64 = 1e-2;
+/// A candidate starting below this residual (m or rad) came from an accurate null vector.
+const GOOD_START: f64 = 1e-6;
 /// Newton steps allowed from a poor start.
 const POOR_ITER: usize = 8;
 /// Solutions whose scaled Jacobian has `sigma_min < PARTNER_SIGMA * sigma_max` get a partner
 /// search along the null direction.
 const PARTNER_SIGMA: f64 = 1e-3;
 /// Random configurations of the formulation self-test.
-const CALIBRATION_SAMPLES: usize = 16;
+const CALIBRATION_SAMPLES: usize = 24;
 
 fn length_scale(dh: &DhChain) -> f64 {
     dh.a.iter().chain(dh.d.iter()).map(|x| x.abs()).sum::<f64>().max(1e-3) / 3.0
@@ -206,27 +208,36 @@ impl<'r> General6r<'r> {
         self.method = method;
     }
 
-    /// Raw candidates (robot joint values, rad, wrapped, not polished) of every formulation.
-    pub fn candidates(&self, target: &Frame) -> Vec<[f64; 6]> {
-        self.candidates_info(target).0
+    /// The DH-frame target `A_1 ... A_6` of a world tool pose.
+    fn dh_target(&self, target: &Frame) -> Frame {
+        self.dh.base.inverse().mul(target).mul(&self.dh.tool.inverse())
     }
 
-    /// Candidates and the smallest pivot ratio of the leading coefficients used (near 0 when a
-    /// pencil is nearly singular; 1 with the QZ).
-    fn candidates_info(&self, target: &Frame) -> (Vec<[f64; 6]>, f64) {
-        let t = self.dh.base.inverse().mul(target).mul(&self.dh.tool.inverse());
-        let mut out = Vec::new();
+    /// Robot joint values (wrapped) of DH joint angles.
+    fn to_q(&self, theta: &[f64; 6]) -> [f64; 6] {
+        std::array::from_fn(|i| wrap_to_pi(theta[i] - self.dh.offset[i]))
+    }
+
+    /// Eliminate and find the roots of every formulation; also the smallest pivot ratio of the
+    /// leading coefficients used (near 0 when a pencil is nearly singular; 1 with the QZ).
+    fn eliminate(&self, target: &Frame) -> (Vec<Eliminated<'_>>, f64) {
+        let t = self.dh_target(target);
         let mut min_pivot: f64 = 1.0;
-        let mut roots: Vec<Root> = Vec::with_capacity(24);
+        let mut out = Vec::with_capacity(self.forms.len());
         for f in self.forms.iter() {
             let pencil = f.pencil(&t);
-            roots.clear();
+            let mut roots: Vec<Root> = Vec::with_capacity(16);
             let ok = match self.method {
                 RootMethod::Eig => pencil.roots_eig(EIG_REAL_TOL, &mut roots),
                 RootMethod::Qz => None,
             };
             match ok {
-                Some(p) => min_pivot = min_pivot.min(p),
+                Some(p) => {
+                    min_pivot = min_pivot.min(p);
+                    if p < NEAR_SINGULAR_PIVOT {
+                        pencil.roots_singular(EIG_REAL_TOL, &mut roots);
+                    }
+                }
                 None => {
                     if self.method == RootMethod::Eig {
                         min_pivot = 0.0;
@@ -236,52 +247,80 @@ impl<'r> General6r<'r> {
                     let _ = pencil.roots_qz(QZ_REAL_TOL, &mut roots);
                 }
             }
-            // Clusters of nearly equal roots: their null vectors mix; separate them.
-            let n_ind = roots.len();
-            for (center, k) in clusters(&roots[..n_ind], CLUSTER_GAP) {
-                pencil.cluster_roots(center, k, &mut roots);
-            }
-            for r in &roots {
-                let th = pencil.back_substitute(r);
-                out.push(std::array::from_fn(|i| wrap_to_pi(th[i] - self.dh.offset[i])));
-            }
+            let groups = clusters(&roots, CLUSTER_GAP);
+            out.push(Eliminated { pencil, roots, groups });
         }
         (out, min_pivot)
+    }
+
+    /// Raw candidates (robot joint values, rad, wrapped, not polished) of every formulation:
+    /// one per root, and those separating every cluster of close roots.
+    pub fn candidates(&self, target: &Frame) -> Vec<[f64; 6]> {
+        let mut out = Vec::new();
+        for e in self.eliminate(target).0 {
+            let mut roots = e.roots.clone();
+            for c in &e.groups {
+                e.pencil.cluster_roots(c.center, c.members.len(), &mut roots);
+            }
+            out.extend(roots.iter().map(|r| self.to_q(&e.pencil.back_substitute(r))));
+        }
+        out
     }
 
     /// Every solution of `target` (world tool pose): wrapped to (-pi, pi], residual
     /// `<= settings.tol_residual`, distinct (torus distance `>= settings.tol_dedupe`).
     pub fn solve(&self, target: &Frame, settings: &IkSettings) -> Vec<[f64; 6]> {
         let tol = settings.tol_residual;
-        let mut out: Vec<[f64; 6]> = Vec::with_capacity(16);
-        let add = |q: [f64; 6], out: &mut Vec<[f64; 6]>| -> bool {
-            let q: [f64; 6] = std::array::from_fn(|i| wrap_to_pi(q[i]));
-            if out.iter().any(|s| torus_distance(s, &q) < settings.tol_dedupe) {
-                false
-            } else {
-                out.push(q);
-                true
-            }
-        };
-        let mut jacs: Vec<nalgebra::Matrix6<f64>> = Vec::with_capacity(16);
         let budget = polish::Budget {
             max_iter: settings.max_polish_iter,
             max_step: 0.5,
             poor_start: POOR_START,
             poor_iter: POOR_ITER,
         };
-        let (mut cands, min_pivot) = self.candidates_info(target);
+        let mut out: Vec<[f64; 6]> = Vec::with_capacity(16);
+        let mut jacs: Vec<nalgebra::Matrix6<f64>> = Vec::with_capacity(16);
+        // Polish a candidate; the index of the solution it converged to, if it started close to
+        // it (initial residual <= GOOD_START: the root's null vector was accurate).
+        let mut try_add = |mut q: [f64; 6], out: &mut Vec<[f64; 6]>| -> Option<usize> {
+            let p = polish::polish_budgeted(self.robot, &mut q, target, tol, &budget);
+            if p.residual > tol {
+                return None;
+            }
+            let good = p.initial <= GOOD_START;
+            let q: [f64; 6] = std::array::from_fn(|i| wrap_to_pi(q[i]));
+            if let Some(k) = out.iter().position(|s| torus_distance(s, &q) < settings.tol_dedupe) {
+                return good.then_some(k);
+            }
+            out.push(q);
+            jacs.push(p.jacobian);
+            good.then_some(out.len() - 1)
+        };
+        let (elims, min_pivot) = self.eliminate(target);
+        for e in &elims {
+            let found: Vec<Option<usize>> =
+                e.roots.iter().map(|r| try_add(self.to_q(&e.pencil.back_substitute(r)), &mut out)).collect();
+            // A cluster of k close roots whose candidates did not start close to k distinct
+            // solutions: separate its null vectors.
+            for c in &e.groups {
+                let mut distinct: Vec<usize> = c.members.iter().filter_map(|&m| found[m]).collect();
+                distinct.sort_unstable();
+                distinct.dedup();
+                if distinct.len() < c.members.len() {
+                    let mut extra = Vec::new();
+                    e.pencil.cluster_roots(c.center, c.members.len(), &mut extra);
+                    for r in &extra {
+                        try_add(self.to_q(&e.pencil.back_substitute(r)), &mut out);
+                    }
+                }
+            }
+        }
         if min_pivot < NEAR_SINGULAR_PIVOT {
             // Nearly singular pencil (the pose is close to one where the elimination
             // degenerates): also solve slightly moved poses and polish back.
             for k in 0..2 {
-                cands.extend(self.candidates(&perturbed(target, k, self.robot.char_length)));
-            }
-        }
-        for mut q in cands {
-            let p = polish::polish_budgeted(self.robot, &mut q, target, tol, &budget);
-            if p.residual <= tol && add(q, &mut out) {
-                jacs.push(p.jacobian);
+                for q in self.candidates(&perturbed(target, k, self.robot.char_length)) {
+                    try_add(q, &mut out);
+                }
             }
         }
         // Near-double roots: look for a partner along the null direction of J.
@@ -296,13 +335,29 @@ impl<'r> General6r<'r> {
                     let mut qs: [f64; 6] = std::array::from_fn(|j| q[j] + sgn * eps * v[j]);
                     let r = polish::polish(self.robot, &mut qs, target, tol, settings.max_polish_iter, 0.2);
                     if r <= tol {
-                        add(qs, &mut out);
+                        let qs: [f64; 6] = std::array::from_fn(|j| wrap_to_pi(qs[j]));
+                        if !out.iter().any(|s| torus_distance(s, &qs) < settings.tol_dedupe) {
+                            out.push(qs);
+                        }
                     }
                 }
             }
         }
         out
     }
+}
+
+/// One formulation's elimination for one pose: the pencil, its roots and their clusters.
+struct Eliminated<'f> {
+    pencil: elim::Pencil<'f>,
+    roots: Vec<Root>,
+    groups: Vec<Cluster>,
+}
+
+/// Roots closer than `CLUSTER_GAP`: circular mean and member indices.
+struct Cluster {
+    center: f64,
+    members: Vec<usize>,
 }
 
 /// `target` moved by a fixed small rigid motion number `k` ([`PERTURBATION`]).
@@ -315,104 +370,106 @@ fn perturbed(target: &Frame, k: usize, length: f64) -> Frame {
     target.mul(&d)
 }
 
-/// Clusters `(circular mean, size >= 2)` of root angles closer than `gap` (rad) on the circle.
-fn clusters(roots: &[Root], gap: f64) -> Vec<(f64, usize)> {
+/// Clusters (circular mean, members; at least 2) of root angles closer than `gap` (rad) on
+/// the circle.
+fn clusters(roots: &[Root], gap: f64) -> Vec<Cluster> {
     use std::f64::consts::PI;
     let n = roots.len();
     if n < 2 {
         return Vec::new();
     }
-    let mut a: Vec<f64> = roots.iter().map(|r| wrap_to_pi(r.psi3)).collect();
-    a.sort_by(f64::total_cmp);
+    let mut a: Vec<(f64, usize)> = roots.iter().enumerate().map(|(i, r)| (wrap_to_pi(r.psi3), i)).collect();
+    a.sort_by(|x, y| x.0.total_cmp(&y.0));
     // Start after the largest circular gap, so no cluster straddles the start.
-    let gaps: Vec<f64> =
-        (0..n).map(|i| if i + 1 < n { a[i + 1] - a[i] } else { a[0] + 2.0 * PI - a[n - 1] }).collect();
+    let gaps: Vec<f64> = (0..n)
+        .map(|i| if i + 1 < n { a[i + 1].0 - a[i].0 } else { a[0].0 + 2.0 * PI - a[n - 1].0 })
+        .collect();
     let start = (0..n).max_by(|&i, &j| gaps[i].total_cmp(&gaps[j])).map_or(0, |i| (i + 1) % n);
     let mut out = Vec::new();
     let mut i = 0;
     while i < n {
-        let first = a[(start + i) % n];
+        let (first, fi) = a[(start + i) % n];
         let mut unwrapped = vec![first];
+        let mut members = vec![fi];
         let mut j = i + 1;
         while j < n {
             let prev = *unwrapped.last().unwrap_or(&first);
-            let x = a[(start + j) % n];
+            let (x, xi) = a[(start + j) % n];
             let d = wrap_to_pi(x - prev);
             if d.abs() >= gap {
                 break;
             }
             unwrapped.push(prev + d);
+            members.push(xi);
             j += 1;
         }
-        if unwrapped.len() >= 2 {
+        if members.len() >= 2 {
             let mean = unwrapped.iter().sum::<f64>() / unwrapped.len() as f64;
-            out.push((wrap_to_pi(mean), unwrapped.len()));
+            out.push(Cluster { center: wrap_to_pi(mean), members });
         }
         i = j;
     }
     out
 }
 
-/// The formulation self-test of a DH geometry: see the module docs.
+/// The formulation self-test of a DH geometry: see the module docs. The four usually best
+/// formulations are scored on `CALIBRATION_SAMPLES` random configurations: every configuration
+/// recovered, then the most solutions in total (a formulation in which two solutions share the
+/// role-3 angle for every pose, e.g. a wrist flip, recovers its sample configurations but loses
+/// some of their partners), then the listed order. If none recovers all, the other 20 are tried
+/// in order; if none of the 24 recovers all, all that recover at least one are used together.
 fn calibrate(robot: &Robot, dh: &DhChain) -> Vec<Choice> {
     let scale = length_scale(dh);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x6a11_5eed);
     let qs: Vec<[f64; 6]> = (0..CALIBRATION_SAMPLES)
         .map(|_| std::array::from_fn(|_| rng.random_range(-std::f64::consts::PI..std::f64::consts::PI)))
         .collect();
+    let targets: Vec<Frame> = qs.iter().map(|q| kinematics::fk(robot, q)).collect();
     let settings = IkSettings::default();
-    let mut scores: Vec<(Choice, usize)> = Vec::new();
-    for c in all_choices() {
+    let score = |c: Choice, stop_at_miss: bool| -> (usize, usize) {
         let s = General6r {
             robot,
             dh: dh.clone(),
             forms: Arc::new(vec![Formulation::new(dh, c, DELTA, scale)]),
             method: RootMethod::Eig,
         };
-        let mut ok = 0;
-        for q in &qs {
-            let t = kinematics::fk(robot, q);
-            let sols = s.solve_raw(&t, &settings);
+        let (mut ok, mut total) = (0, 0);
+        for (q, t) in qs.iter().zip(&targets) {
+            let sols = s.solve(t, &settings);
+            total += sols.len();
             if sols.iter().any(|x| torus_distance(x, q) < 1e-6) {
                 ok += 1;
-            } else {
+            } else if stop_at_miss {
                 break;
             }
         }
+        (ok, total)
+    };
+    let all = all_choices();
+    let mut best: Option<(Choice, usize)> = None;
+    for &c in &all[..4] {
+        let (ok, total) = score(c, true);
+        if ok == qs.len() && best.is_none_or(|(_, t)| total > t) {
+            best = Some((c, total));
+        }
+    }
+    if let Some((c, _)) = best {
+        return vec![c];
+    }
+    let mut partial = Vec::new();
+    for &c in &all[4..] {
+        let (ok, _) = score(c, false);
         if ok == qs.len() {
             return vec![c];
         }
-        scores.push((c, ok));
-    }
-    let v: Vec<Choice> = scores.iter().filter(|(_, k)| *k > 0).map(|(c, _)| *c).collect();
-    if v.is_empty() {
-        all_choices()
-    } else {
-        v
-    }
-}
-
-impl General6r<'_> {
-    /// Candidates polished, without the near-singular partner search (calibration).
-    fn solve_raw(&self, target: &Frame, settings: &IkSettings) -> Vec<[f64; 6]> {
-        let mut out: Vec<[f64; 6]> = Vec::new();
-        for mut q in self.candidates(target) {
-            let r = polish::polish(
-                self.robot,
-                &mut q,
-                target,
-                settings.tol_residual,
-                settings.max_polish_iter,
-                0.5,
-            );
-            if r <= settings.tol_residual {
-                let q: [f64; 6] = std::array::from_fn(|i| wrap_to_pi(q[i]));
-                if !out.iter().any(|s| torus_distance(s, &q) < settings.tol_dedupe) {
-                    out.push(q);
-                }
-            }
+        if ok > 0 {
+            partial.push(c);
         }
-        out
+    }
+    if partial.is_empty() {
+        all
+    } else {
+        partial
     }
 }
 

@@ -6,16 +6,20 @@
 //! least-squares step (SVD with a relative cut-off), so polishing converges (linearly) onto
 //! solutions at singularities too.
 
+use super::eig::Lu;
 use crate::kinematics;
 use crate::math::{rotation_angle, Frame};
 use crate::robot::Robot;
 use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
 
+/// Step halvings of the backtracking line search (down to `2^-40` of the Newton step).
+const MAX_HALVINGS: usize = 40;
+
 /// A polished configuration counts as converged when the Newton correction is below this (rad)
 /// ...
 pub const STEP_TOL: f64 = 1e-9;
-/// ... or when no step decreases the residual any more and it is below this fraction of the
-/// tolerance: at an exactly double root the Newton correction cannot shrink below about the
+/// ... or, when the steps run out or none decreases the residual any more, if it is below this
+/// fraction of the tolerance: at an exactly double root the Newton correction cannot shrink below about the
 /// square root of the rounding error.
 pub const STUCK_FRACTION: f64 = 1e-2;
 
@@ -66,8 +70,15 @@ fn error(robot: &Robot, q: &[f64; 6], target: &Frame) -> (Vector6<f64>, f64, Mat
     (e, dp.norm().max(w.norm()), jm)
 }
 
+fn rows6(m: &Matrix6<f64>) -> [[f64; 6]; 6] {
+    std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)]))
+}
+
 fn step(jm: &Matrix6<f64>, e: &Vector6<f64>) -> Vector6<f64> {
-    if let Some(dq) = jm.lu().solve(e) {
+    let lu = Lu::new(rows6(jm));
+    let mut x: [f64; 6] = std::array::from_fn(|i| e[i]);
+    if lu.pivot_ratio > 1e-14 && lu.solve(&mut x) {
+        let dq = Vector6::from_column_slice(&x);
         // Reject steps from an ill-conditioned inverse (fall through to SVD).
         if dq.iter().all(|x| x.is_finite()) && dq.norm() < 1e3 {
             let r = jm * dq - e;
@@ -85,9 +96,9 @@ fn step(jm: &Matrix6<f64>, e: &Vector6<f64>) -> Vector6<f64> {
 /// `f64::INFINITY` if it did not converge.
 ///
 /// At most `max_iter` steps; a step longer than `max_step` rad (max-norm) is scaled down and
-/// halved (up to 4 times) until the residual decreases. Converged means: residual `<= tol`
-/// *and* the next Newton correction below [`STEP_TOL`] rad (or no decrease possible with the
-/// residual below [`STUCK_FRACTION`] `* tol`), so that a point in the flat valley
+/// halved (up to 40 times) until the residual decreases. Converged means: residual `<= tol`
+/// *and* the next Newton correction below [`STEP_TOL`] rad (or, at the end, the residual below
+/// [`STUCK_FRACTION`] `* tol`), so that a point in the flat valley
 /// between two nearly coincident roots (where the residual can be below `tol` far from either
 /// root) is not taken for a solution; the iteration goes on to one of the roots.
 pub fn polish(
@@ -177,10 +188,12 @@ fn polish_from(
         if m > max_step {
             dq *= max_step / m;
         }
-        // Backtracking on the residual.
+        // Backtracking on the residual. Many halvings are allowed: at a point where J is
+        // nearly singular (the flat valley at a fold between two close roots) the Newton step
+        // is huge and only a tiny fraction of it decreases the residual.
         let mut alpha = 1.0;
         let mut moved = false;
-        for _ in 0..4 {
+        for _ in 0..MAX_HALVINGS {
             let qn: [f64; 6] = std::array::from_fn(|i| q[i] + alpha * dq[i]);
             let (en, rn, jn) = error(robot, &qn, target);
             if rn < res {
@@ -194,19 +207,20 @@ fn polish_from(
             alpha *= 0.5;
         }
         if !moved {
-            // No step decreases the residual: at the rounding floor of an ill-conditioned
-            // (e.g. exactly double) root if the residual is tiny, else stuck.
-            converged = res <= tol * STUCK_FRACTION;
             break;
         }
     }
+    // Out of steps or no step decreases the residual: at the rounding floor of an
+    // ill-conditioned (e.g. exactly double) root if the residual is tiny, else stuck.
+    converged = converged || res <= tol * STUCK_FRACTION;
     (if converged { res } else { f64::INFINITY }, r0, jm)
 }
 
 /// If the geometric Jacobian at `q` (linear rows scaled by `1 / char_length`) has
 /// `sigma_min < ratio * sigma_max`, an approximate right singular vector of `sigma_min`
-/// (unit, joint space), else `None`. Three steps of inverse iteration on `J^T J` with two LUs
-/// (about a microsecond); exactly singular Jacobians give their null vector by SVD.
+/// (unit, joint space), else `None`. Gated by the LU pivots of `J` (`min/max > 100 ratio`: no),
+/// then three steps of inverse iteration on `J^T J`; exactly singular Jacobians give their
+/// null vector by SVD.
 pub fn near_singular_direction(robot: &Robot, q: &[f64; 6], ratio: f64) -> Option<Vector6<f64>> {
     near_singular_direction_of(robot, kinematics::jacobian(robot, q), ratio)
 }
@@ -221,28 +235,31 @@ pub fn near_singular_direction_of(robot: &Robot, mut jm: Matrix6<f64>, ratio: f6
     }
     // sigma_max >= ||J||_F / sqrt(6).
     let smax_lo = jm.norm() / 6f64.sqrt();
-    let lu = jm.lu();
-    let lut = jm.transpose().lu();
-    let mut x = Vector6::new(0.41, -0.33, 0.57, 0.29, -0.48, 0.36);
+    let lu = Lu::new(rows6(&jm));
+    // Cheap gate: well away from a singularity the LU pivots are not small either.
+    if lu.pivot_ratio > 100.0 * ratio {
+        return None;
+    }
+    let lut = Lu::new(rows6(&jm.transpose()));
+    let mut x = [0.41, -0.33, 0.57, 0.29, -0.48, 0.36];
     let mut smin_est = f64::INFINITY;
     for _ in 0..3 {
         // y = (J^T J)^-1 x = J^-1 J^-T x
-        let Some(z) = lut.solve(&x) else {
+        let nx = x.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let mut y = x;
+        if !(lut.solve(&mut y) && lu.solve(&mut y)) {
             return svd_null(&jm);
-        };
-        let Some(y) = lu.solve(&z) else {
-            return svd_null(&jm);
-        };
-        let ny = y.norm();
+        }
+        let ny = y.iter().map(|v| v * v).sum::<f64>().sqrt();
         if !ny.is_finite() || ny == 0.0 {
             return svd_null(&jm);
         }
         // ||(J^T J)^-1 x|| / ||x|| <= 1 / sigma_min^2, -> equality as x converges.
-        smin_est = (x.norm() / ny).sqrt();
-        x = y / ny;
+        smin_est = (nx / ny).sqrt();
+        x = y.map(|v| v / ny);
     }
     if smin_est < ratio * smax_lo {
-        Some(x)
+        Some(Vector6::from_column_slice(&x))
     } else {
         None
     }
