@@ -4,6 +4,7 @@
 mod aspectscmd;
 mod common;
 mod ikcmd;
+mod ocpexport;
 mod plancmd;
 mod robotcmd;
 mod runcmd;

@@ -118,6 +118,10 @@ pub struct PairArgs {
     /// Read angles in degrees.
     #[arg(long)]
     pub deg: bool,
+    /// Write the complete OCP instance (robot model, bounds, settings, initial guess, our
+    /// result) as JSON to this file, for `experiments/casadi_reference.py`.
+    #[arg(long)]
+    pub export: Option<String>,
     #[command(flatten)]
     pub opts: OcpOpts,
 }
@@ -181,6 +185,11 @@ fn pair(a: PairArgs) -> Result<ExitCode> {
     }
     if let Some(dir) = &a.opts.out {
         write_outputs(Path::new(dir), &robot, &r, &summary, &s)?;
+    }
+    if let Some(f) = &a.export {
+        let (p, z0) = ocp::build(&robot, &q0, &qt, None, &s);
+        let v = super::ocpexport::problem_json(&p, &z0, &s, Some(&r));
+        write_atomic(Path::new(f), serde_json::to_string(&v)?.as_bytes())?;
     }
     if a.opts.json {
         print_json(&summary)?;
