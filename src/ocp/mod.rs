@@ -141,6 +141,8 @@ pub struct OcpResult {
     pub solve_ms: f64,
     /// Time inside clarabel (ms).
     pub qp_ms: f64,
+    /// Interior-point iterations of all QPs together (a load-independent cost measure).
+    pub ipm_iterations: usize,
     /// Largest scaled constraint violation of the final iterate.
     pub max_violation: Option<f64>,
     /// Constraint families violated at the final iterate (for `infeasible`: which and where).
@@ -167,6 +169,7 @@ impl OcpResult {
             accepted_steps: 0,
             solve_ms: 0.0,
             qp_ms: 0.0,
+            ipm_iterations: 0,
             max_violation: None,
             violated: Vec::new(),
             boundary: Vec::new(),
@@ -278,6 +281,7 @@ pub fn solve_pair(
         accepted_steps: out.accepted,
         solve_ms: t0.elapsed().as_secs_f64() * 1e3,
         qp_ms: out.qp_ms,
+        ipm_iterations: out.ipm_iterations,
         max_violation: Some(out.max_violation),
         violated: out.violated,
         boundary,

@@ -62,12 +62,16 @@ pub struct OcpSettings {
     /// Maximum number of SQP iterations (QP solves, including rejected steps). Default 300.
     pub max_iter: usize,
     /// Initial trust-region radius (scaled infinity norm: q in rad, qd / qd_max, qdd / qdd_max,
-    /// u / jerk_max, h / h_0). Default 0.5.
+    /// u / jerk_max, h / h_0). Default 0.05 (larger first steps are mostly rejected on the 3R
+    /// pairs: 46 QPs at 0.5 against 23 at 0.05 on the nonorth3r bench pair at N = 50).
     pub tr_init: f64,
     /// Trust-region weight of the rates (qd, qdd, u) relative to their scales: their radius is
     /// `tr_rate_weight * Delta * scale` (they enter the constraints nearly linearly, so the
     /// region may be wider for them). Default 3.
     pub tr_rate_weight: f64,
+    /// Factor by which the trust region grows after a very successful step that reached it.
+    /// Default 2.
+    pub tr_grow: f64,
     /// Largest trust-region radius. Default 10.
     pub tr_max: f64,
     /// Smallest trust-region radius; below it the solve stops (`infeasible` when the iterate
@@ -91,6 +95,16 @@ pub struct OcpSettings {
     pub second_order_correction: bool,
     /// Maximum interior-point iterations of each clarabel QP. Default 200.
     pub qp_max_iter: u32,
+    /// Tolerance of each clarabel QP (its duality-gap and feasibility tolerances). Default 1e-8.
+    pub qp_tol: f64,
+    /// Maximum iterative-refinement steps of clarabel's KKT solves. Default 2 (clarabel's 10
+    /// spends a third of the QP time refining without changing the SQP iterates measurably).
+    pub qp_refine_max_iter: u32,
+    /// Nonmonotone trust region: a step is accepted when it decreases the largest merit value
+    /// of the last `nonmonotone` accepted iterates (plus the current one) by `tr_eta` times the
+    /// predicted decrease; 0 gives the classical monotone test. Default 5 (halves the QP count
+    /// on the 3R bench pairs: the l1 merit rejects many good steps near feasibility).
+    pub nonmonotone: usize,
     /// Print one line per SQP iteration to stderr. Default false.
     pub verbose: bool,
     // --- verification ---
@@ -123,8 +137,9 @@ impl Default for OcpSettings {
             tol_opt: 1e-7,
             tol_step: 1e-9,
             max_iter: 300,
-            tr_init: 0.5,
+            tr_init: 0.05,
             tr_rate_weight: 3.0,
+            tr_grow: 2.0,
             tr_max: 10.0,
             tr_min: 1e-10,
             tr_eta: 1e-4,
@@ -134,6 +149,9 @@ impl Default for OcpSettings {
             sing_curvature: true,
             second_order_correction: true,
             qp_max_iter: 200,
+            qp_tol: 1e-8,
+            qp_refine_max_iter: 2,
+            nonmonotone: 5,
             verbose: false,
             verify_substeps: 40,
             verify_tol_rel: 0.01,
@@ -189,6 +207,9 @@ impl OcpSettings {
         }
         pos("tr_init", self.tr_init)?;
         pos("tr_max", self.tr_max)?;
+        if !(self.tr_grow >= 1.0 && self.tr_grow.is_finite()) {
+            return bad("tr_grow", self.tr_grow, "must be >= 1 and finite");
+        }
         pos("tr_rate_weight", self.tr_rate_weight)?;
         pos("tr_min", self.tr_min)?;
         if !(self.tr_eta > 0.0 && self.tr_eta < 0.25) {
@@ -198,6 +219,10 @@ impl OcpSettings {
         pos("rho_max", self.rho_max)?;
         if !(self.hess_damping >= 0.0 && self.hess_damping.is_finite()) {
             return bad("hess_damping", self.hess_damping, "must be >= 0 and finite");
+        }
+        pos("qp_tol", self.qp_tol)?;
+        if self.nonmonotone > 50 {
+            return bad("nonmonotone", self.nonmonotone as f64, "at most 50");
         }
         if self.qp_max_iter == 0 {
             return bad("qp_max_iter", 0.0, "must be at least 1");

@@ -86,6 +86,8 @@ pub struct SqpOutcome {
     pub violated: Vec<Violated>,
     /// Time spent inside clarabel (ms).
     pub qp_ms: f64,
+    /// Interior-point iterations of all QPs together.
+    pub ipm_iterations: usize,
     /// Time spent evaluating functions, derivatives and Hessians (ms).
     pub eval_ms: f64,
     /// Whether the solver object was reused across iterations (false if clarabel refused an
@@ -301,6 +303,10 @@ fn qp_settings(s: &OcpSettings) -> DefaultSettings<f64> {
         presolve_enable: false,
         input_sparse_dropzeros: false,
         max_iter: s.qp_max_iter,
+        tol_gap_abs: s.qp_tol,
+        tol_gap_rel: s.qp_tol,
+        tol_feas: s.qp_tol,
+        iterative_refinement_max_iter: s.qp_refine_max_iter,
         ..DefaultSettings::default()
     }
 }
@@ -354,6 +360,7 @@ pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
     let t_eval = Instant::now();
     let mut eval_ms = 0.0;
     let mut qp_ms = 0.0;
+    let mut ipm = 0usize;
     let mut z = z0;
     let qp = Qp::new(p, &z, s.tr_rate_weight);
     let nv = qp.nv;
@@ -369,6 +376,8 @@ pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
     let mut accepted = 0usize;
     let mut qp_failures = 0usize;
     let mut status = SqpStatus::MaxIter;
+    // (objective, violation sum) of the accepted iterates, for the nonmonotone test
+    let mut hist: Vec<(f64, f64)> = Vec::new();
 
     // Solve the QP for the current data; returns None on failure.
     let solve_qp = |solver: &mut Option<DefaultSolver<f64>>,
@@ -378,7 +387,8 @@ pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
                     anz: &[f64],
                     b: &[f64],
                     rho_now: f64,
-                    qp_ms: &mut f64|
+                    qp_ms: &mut f64,
+                    ipm: &mut usize|
      -> Option<QpSol> {
         let t = Instant::now();
         let mut need_new = solver.is_none();
@@ -400,6 +410,7 @@ pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
         sv.solve();
         *qp_ms += t.elapsed().as_secs_f64() * 1e3;
         let sol = &sv.solution;
+        *ipm += sol.iterations as usize;
         if s.verbose {
             eprintln!(
                 "  qp: {:?} {} ipm iterations, {:.1} ms (clarabel solve {:.1} ms), KKT nnz {} L nnz {}",
@@ -443,7 +454,7 @@ pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
             let q = qp.q_vector(&e.grad, rho);
             let pnz: Vec<f64> = pnz_raw.iter().map(|v| v / rho).collect();
             iterations += 1;
-            sol = solve_qp(&mut solver, &mut reused, &pnz, &q, &anz, &b, rho, &mut qp_ms);
+            sol = solve_qp(&mut solver, &mut reused, &pnz, &q, &anz, &b, rho, &mut qp_ms, &mut ipm);
             let Some(ref so) = sol else { break };
             let lin: f64 = so.x[nv..].iter().map(|v| v.max(0.0)).sum();
             if lin > s.tol_feas.max(0.5 * viol_sum)
@@ -500,8 +511,13 @@ pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
         let (ft, ct) = p.constraints(&zt);
         let (phit, _) = merit(p, ft, &ct, rho);
         eval_ms += t1.elapsed().as_secs_f64() * 1e3;
-        let mut ratio = if pred > 0.0 { (phi - phit) / pred } else { -1.0 };
+        // nonmonotone reference: the largest merit of the last accepted iterates (current rho)
+        let phi_ref = hist.iter().rev().take(s.nonmonotone).map(|&(f, v)| f + rho * v).fold(phi, f64::max);
+        let mut ratio = if pred > 0.0 { (phi_ref - phit) / pred } else { -1.0 };
         let mut step_y = so.z.clone();
+        if s.verbose {
+            eprintln!("      ratio {:.3e} (monotone {:.3e})", ratio, (phi - phit) / pred);
+        }
         if ratio < s.tr_eta && s.second_order_correction && pred > 0.0 && iterations < s.max_iter {
             // second-order correction: c_soc = c(z + d) - J d
             let t2 = Instant::now();
@@ -515,14 +531,16 @@ pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
             eval_ms += t2.elapsed().as_secs_f64() * 1e3;
             iterations += 1;
             let pnz: Vec<f64> = pnz_raw.iter().map(|v| v / rho).collect();
-            if let Some(s2) = solve_qp(&mut solver, &mut reused, &pnz, &q, &anz, &b, rho, &mut qp_ms) {
+            if let Some(s2) =
+                solve_qp(&mut solver, &mut reused, &pnz, &q, &anz, &b, rho, &mut qp_ms, &mut ipm)
+            {
                 let t3 = Instant::now();
                 let mut z2: Vec<f64> = z.iter().zip(&s2.x[..nv]).map(|(a, b)| a + b).collect();
                 clip(&mut z2, &qp.lo, &qp.hi);
                 let (f2, c2) = p.constraints(&z2);
                 let (phi2, _) = merit(p, f2, &c2, rho);
                 eval_ms += t3.elapsed().as_secs_f64() * 1e3;
-                let r2 = (phi - phi2) / pred;
+                let r2 = (phi_ref - phi2) / pred;
                 if r2 >= s.tr_eta {
                     ratio = r2;
                     zt = z2;
@@ -531,6 +549,7 @@ pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
             }
         }
         if ratio >= s.tr_eta {
+            hist.push((e.f, viol_sum));
             z = zt;
             let t4 = Instant::now();
             e = p.eval(&z);
@@ -538,7 +557,7 @@ pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
             y.copy_from_slice(&step_y[..m_nl]);
             accepted += 1;
             if ratio > 0.75 && tr_active {
-                delta = (2.0 * delta).min(s.tr_max);
+                delta = (s.tr_grow * delta).min(s.tr_max);
             } else if ratio < 0.25 {
                 delta = 0.5 * delta.min(dnorm.max(s.tr_min));
             }
@@ -562,6 +581,7 @@ pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
         rho,
         violated,
         qp_ms,
+        ipm_iterations: ipm,
         eval_ms,
         solver_reused: reused,
     }
