@@ -288,3 +288,35 @@ fn amc_on_nonorth3r_with_the_aspect_map() {
     let b = rep.best.expect("an assembly-mode change");
     assert!(rep.pairs[b].result.verification.as_ref().unwrap().passed);
 }
+
+/// A common 2 pi shift of a pair is the same OCP: the planner solves one and shifts its result
+/// (identical T, the copy's trajectory starts at its own q0), the duration lower bound is below
+/// T, and with `prune` a pair whose bound exceeds the best time is skipped (reported `pruned`).
+#[test]
+fn plan_reuses_2pi_copies_and_prunes_by_the_lower_bound() {
+    use cuspidal::plan::{plan_pairs_with, PlanOptions};
+    let r = robot::load("nonorth3r").unwrap();
+    let tau = std::f64::consts::TAU;
+    let (a, b) = (vec![0.3, -1.0, 1.0], vec![0.8, -0.8, 1.3]);
+    let shift = |q: &[f64]| vec![q[0] - tau, q[1], q[2]];
+    // a third pair with a long joint-1 motion: its lower bound exceeds the first pair's T
+    let far = vec![0.3 + 5.0, -1.0, 1.0];
+    let pairs = vec![(a.clone(), b.clone()), (shift(&a), shift(&b)), (far, a.clone())];
+    let opts = PlanOptions { prune: true, ..Default::default() };
+    // one worker: the pairs run in lower-bound order, so pair 0 is done before pair 2 is asked
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    let rep = pool
+        .install(|| plan_pairs_with(&r, &pairs, None, &Default::default(), &OcpSettings::default(), &opts))
+        .unwrap();
+    let (p0, p1, p2) = (&rep.pairs[0], &rep.pairs[1], &rep.pairs[2]);
+    assert_eq!(p0.result.status, OcpStatus::Optimal);
+    assert_eq!(p1.copy_of, Some(0));
+    assert_eq!(p1.result.status, OcpStatus::Optimal);
+    assert_eq!(p1.result.t, p0.result.t);
+    let tr = p1.result.trajectory.as_ref().unwrap();
+    assert!((tr.q0[0] - (0.3 - tau)).abs() < 1e-12);
+    assert!(p0.lower_bound <= p0.result.t.unwrap() + 1e-9);
+    assert!(p2.lower_bound > p0.result.t.unwrap());
+    assert_eq!(p2.result.status, OcpStatus::Pruned);
+    assert_eq!(rep.solved, 1);
+}

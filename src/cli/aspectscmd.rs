@@ -178,7 +178,7 @@ fn wraps_str(c: &Component, axes: &[usize]) -> String {
 }
 
 /// The range of map axis `a` for pictures.
-fn axis_range(map: &GridMap, a: usize) -> (f64, f64) {
+pub(super) fn axis_range(map: &GridMap, a: usize) -> (f64, f64) {
     let ax = map.axes()[a];
     (ax.lo, ax.lo + ax.h * ax.n as f64)
 }
@@ -203,7 +203,7 @@ fn parse_slice(s: &str, robot: &Robot) -> Result<Vec<(usize, f64)>> {
 
 /// Split a polyline (map coordinates) where a periodic coordinate wraps, after mapping it into
 /// the figure's ranges.
-fn wrap_pieces(
+pub(super) fn wrap_pieces(
     pts: &[(f64, f64)],
     xr: (f64, f64),
     yr: (f64, f64),
@@ -272,14 +272,14 @@ fn legend_for(comps: &[Component], ids: &[u32], axes: &[usize], max: usize) -> V
         .collect()
 }
 
-struct Picture {
-    ax: (usize, usize),
+pub(super) struct Picture {
+    pub(super) ax: (usize, usize),
     base: Vec<f64>,
     note: Vec<String>,
 }
 
 /// Choose the two axes of the picture and the slice values of the other relevant joints.
-fn picture_axes(map: &GridMap, slice: Option<&str>, q0: Option<&[f64]>) -> Result<Picture> {
+pub(super) fn picture_axes(map: &GridMap, slice: Option<&str>, q0: Option<&[f64]>) -> Result<Picture> {
     let robot = map.robot();
     let axes: Vec<usize> = map.axes().iter().map(|a| a.joint).collect();
     let mut base = vec![0.0; robot.dof()];
@@ -423,7 +423,7 @@ pub fn aspects_cmd(a: AspectsArgs) -> Result<ExitCode> {
 }
 
 #[allow(clippy::too_many_arguments)]
-fn draw_map(
+pub(super) fn draw_map(
     g: &GridMap,
     pic: &Picture,
     png: &std::path::Path,

@@ -36,6 +36,19 @@ pub struct MapOpts {
     /// Grid resolution per relevant joint of the aspect map.
     #[arg(long, default_value_t = 256)]
     pub map_resolution: usize,
+    /// Skip pairs whose duration lower bound (slowest joint alone) exceeds the best time found
+    /// (reported `pruned`; the winner is unchanged).
+    #[arg(long)]
+    pub prune: bool,
+    /// Solve every 2 pi copy of a pair separately instead of shifting the solved one's result.
+    #[arg(long)]
+    pub no_copy_reuse: bool,
+}
+
+impl MapOpts {
+    fn plan_options(&self) -> plan::PlanOptions {
+        plan::PlanOptions { prune: self.prune, reuse_copies: !self.no_copy_reuse, ..Default::default() }
+    }
 }
 
 #[derive(Args, Debug)]
@@ -366,9 +379,16 @@ fn ptp_cmd(a: PtpArgs) -> Result<ExitCode> {
     let zt = parse_pose(&robot, a.to.as_ref(), a.to_q.as_ref(), "to", a.deg)?;
     let s = load_settings(&a.opts)?;
     let map = build_map(&robot, &a.map, s.eps)?;
-    let rep =
-        plan::ptp(&robot, &z0, &zt, map.as_ref().map(|m| m.as_map()), &aspects::PathSettings::default(), &s)?;
-    report_plan(&robot, &rep, &a.opts, &s, map.is_some())
+    let rep = plan::ptp_with(
+        &robot,
+        &z0,
+        &zt,
+        map.as_ref().map(|m| m.as_map()),
+        &aspects::PathSettings::default(),
+        &s,
+        &a.map.plan_options(),
+    )?;
+    report_plan(&robot, &rep, &a.opts, &s, map.as_ref())
 }
 
 fn amc_cmd(a: AmcArgs) -> Result<ExitCode> {
@@ -376,9 +396,15 @@ fn amc_cmd(a: AmcArgs) -> Result<ExitCode> {
     let q0 = parse_cfg(&robot, &a.q0, "--q0", a.deg)?;
     let s = load_settings(&a.opts)?;
     let map = build_map(&robot, &a.map, s.eps)?;
-    let rep =
-        plan::amc(&robot, &q0, map.as_ref().map(|m| m.as_map()), &aspects::PathSettings::default(), &s)?;
-    report_plan(&robot, &rep, &a.opts, &s, map.is_some())
+    let rep = plan::amc_with(
+        &robot,
+        &q0,
+        map.as_ref().map(|m| m.as_map()),
+        &aspects::PathSettings::default(),
+        &s,
+        &a.map.plan_options(),
+    )?;
+    report_plan(&robot, &rep, &a.opts, &s, map.as_ref())
 }
 
 fn report_plan(
@@ -386,8 +412,9 @@ fn report_plan(
     rep: &plan::PlanReport,
     o: &OcpOpts,
     s: &OcpSettings,
-    with_map: bool,
+    map: Option<&aspects::Aspects>,
 ) -> Result<ExitCode> {
+    let with_map = map.is_some();
     let rows: Vec<serde_json::Value> = rep
         .pairs
         .iter()
@@ -397,13 +424,16 @@ fn report_plan(
                 "path_points": p.path_points, "status": p.result.status.as_str(), "T": p.result.t,
                 "iterations": p.result.iterations, "solve_ms": p.result.solve_ms,
                 "verification_passed": p.result.verification.as_ref().map(|v| v.passed),
+                "verification_failed": p.result.verification.as_ref().map(|v| v.failed.clone()),
+                "violated": p.result.violated.iter().map(|v| format!("{:?}", v.family)).collect::<Vec<_>>(),
+                "lower_bound": p.lower_bound, "copy_of": p.copy_of, "ipm_iterations": p.result.ipm_iterations,
             })
         })
         .collect();
     let summary = json!({
         "robot": robot.name, "pairs": rows, "best": rep.best.map(|b| rep.pairs[b].index),
         "best_T": rep.best.and_then(|b| rep.pairs[b].result.t), "total_ms": rep.total_ms,
-        "aspect_map": with_map, "settings": serde_json::to_value(s)?, "version": env!("CARGO_PKG_VERSION"),
+        "solved": rep.solved, "aspect_map": with_map, "settings": serde_json::to_value(s)?, "version": env!("CARGO_PKG_VERSION"),
     });
     if let Some(dir) = &o.out {
         let dir = Path::new(dir);
@@ -415,6 +445,9 @@ fn report_plan(
                     obj.insert("plan".into(), summary.clone());
                 }
                 write_outputs(dir, robot, &best.result, &bs, s)?;
+                if let (Some(aspects::Aspects::Grid(g)), Some(traj)) = (map, &best.result.trajectory) {
+                    path_on_map(g, robot, best, traj, s, &dir.join("path_on_aspects.png"))?;
+                }
             }
             None => {
                 std::fs::create_dir_all(dir)
@@ -447,7 +480,44 @@ fn report_plan(
             ),
             None => println!("best: none (no pair is optimal)"),
         }
-        println!("total {:.1} ms over {} pairs", rep.total_ms, rep.pairs.len());
+        println!("total {:.1} ms over {} pairs ({} OCPs solved)", rep.total_ms, rep.pairs.len(), rep.solved);
     }
     Ok(if rep.best.is_some() { ExitCode::SUCCESS } else { ExitCode::from(1) })
+}
+
+/// The joint path of the winner (dense re-integration) on the aspect map in the plane of the
+/// first two relevant joints, sliced at `q0` (3R robots: the whole map), with the start, the
+/// goal and the aspect-path seed.
+fn path_on_map(
+    g: &aspects::grid::GridMap,
+    robot: &Robot,
+    best: &plan::PairOutcome,
+    traj: &ocp::Trajectory,
+    s: &OcpSettings,
+    png: &Path,
+) -> Result<()> {
+    use super::aspectscmd::{axis_range, draw_map, picture_axes, wrap_pieces};
+    use cuspidal::plot::figures::{Marker, Polyline};
+    let pic = picture_axes(g, None, Some(&best.q0))?;
+    let (a0, a1) = pic.ax;
+    let (j0, j1) = (g.axes()[a0].joint, g.axes()[a1].joint);
+    let (xr, yr) = (axis_range(g, a0), axis_range(g, a1));
+    let (px, py) = (g.axes()[a0].periodic, g.axes()[a1].periodic);
+    let wrap1 = |x: f64, y: f64| {
+        let w = wrap_pieces(&[(x, y), (x, y)], xr, yr, px, py);
+        w.first().and_then(|p| p.first().copied()).unwrap_or((x, y))
+    };
+    let (x0, y0) = wrap1(best.q0[j0], best.q0[j1]);
+    let (x1, y1) = wrap1(best.qt[j0], best.qt[j1]);
+    let markers = vec![
+        Marker { x: x0, y: y0, label: "q0".into(), filled: true },
+        Marker { x: x1, y: y1, label: "qT".into(), filled: true },
+    ];
+    let pts: Vec<(f64, f64)> = traj.resample(robot, 10).iter().map(|sm| (sm.q[j0], sm.q[j1])).collect();
+    let paths = vec![Polyline {
+        pieces: wrap_pieces(&pts, xr, yr, px, py),
+        label: format!("time-optimal path, T = {:.4} s", traj.duration()),
+    }];
+    let settings = aspects::AspectSettings { eps: s.eps, ..aspects::AspectSettings::default() };
+    draw_map(g, &pic, png, robot, &settings, markers, paths, " and the time-optimal path")
 }

@@ -105,6 +105,8 @@ pub enum OcpStatus {
     NotConnected,
     /// The SQP converged but the dense re-integration violates a constraint.
     VerificationFailed,
+    /// Not solved by the planner: a lower bound on its duration exceeds the best time found.
+    Pruned,
 }
 
 impl OcpStatus {
@@ -117,6 +119,7 @@ impl OcpStatus {
             OcpStatus::NumericalError => "numerical_error",
             OcpStatus::NotConnected => "not_connected",
             OcpStatus::VerificationFailed => "verification_failed",
+            OcpStatus::Pruned => "pruned",
         }
     }
 }

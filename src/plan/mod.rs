@@ -44,6 +44,15 @@ pub struct PairOutcome {
     pub connected: Option<bool>,
     /// Number of waypoints of the aspect path used as the seed (0: straight line).
     pub path_points: usize,
+    /// Lower bound on the duration (s): the slowest joint's time-optimal rest-to-rest motion
+    /// under its own velocity, acceleration and jerk limits alone.
+    pub lower_bound: f64,
+    /// The pair is a common `2 pi k` shift of pair `copy_of` (same OCP up to the joint-limit
+    /// bounds, which neither trajectory comes near), whose result was shifted instead of
+    /// solving again.
+    pub copy_of: Option<usize>,
+    /// Not solved: its lower bound already exceeds the best optimal time found (`prune`).
+    pub pruned: bool,
     /// The OCP result.
     pub result: OcpResult,
 }
@@ -57,9 +66,100 @@ pub struct PlanReport {
     pub best: Option<usize>,
     /// Wall time of the whole plan (ms).
     pub total_ms: f64,
+    /// Number of OCPs actually solved.
+    pub solved: usize,
 }
 
-/// Solve every pair (in parallel) and pick the fastest optimal one.
+/// Options of Algorithm 1 beyond the OCP settings.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlanOptions {
+    /// Solve one pair per class of common `2 pi k` shifts (`q0 mod 2 pi`, `qT - q0` equal) and
+    /// shift its result to the others when the trajectory keeps `copy_margin` from the joint
+    /// limits of both pairs (then both are the same OCP: dynamics, torques and det J are
+    /// `2 pi`-periodic). Default true.
+    pub reuse_copies: bool,
+    /// Margin (rad) from the joint limits required to reuse a copy. Default 1e-3.
+    pub copy_margin: f64,
+    /// Skip pairs whose [`PairOutcome::lower_bound`] exceeds the best optimal time found so
+    /// far (pairs are solved in increasing lower-bound order); the winner is unchanged, the
+    /// skipped pairs are reported `pruned`. Default false (the paper solves every pair).
+    pub prune: bool,
+}
+
+impl Default for PlanOptions {
+    fn default() -> Self {
+        PlanOptions { reuse_copies: true, copy_margin: 1e-3, prune: false }
+    }
+}
+
+/// Lower bound on the duration of any motion from `q0` to `qt` at rest (s).
+pub fn duration_lower_bound(robot: &Robot, q0: &[f64], qt: &[f64]) -> f64 {
+    robot
+        .joints
+        .iter()
+        .enumerate()
+        .map(|(i, j)| {
+            let l = &j.limits;
+            ocp::guess::rest_to_rest((qt[i] - q0[i]).abs(), l.qd_max, l.qdd_max, l.jerk_max).duration()
+        })
+        .fold(0.0, f64::max)
+}
+
+/// Key of the class of common `2 pi k` shifts of a pair (1e-6 rad resolution).
+fn copy_key(q0: &[f64], qt: &[f64]) -> Vec<i64> {
+    let r = |x: f64| (x * 1e6).round() as i64;
+    q0.iter()
+        .map(|&a| r(crate::math::wrap_to_pi(a)))
+        .chain(q0.iter().zip(qt).map(|(&a, &b)| r(b - a)))
+        .collect()
+}
+
+/// Range `(min, max)` of every joint over the densely re-integrated trajectory.
+fn q_range(robot: &Robot, traj: &ocp::Trajectory) -> Vec<(f64, f64)> {
+    let mut out = vec![(f64::INFINITY, f64::NEG_INFINITY); robot.dof()];
+    for sm in traj.resample(robot, 20) {
+        for (i, o) in out.iter_mut().enumerate() {
+            o.0 = o.0.min(sm.q[i]);
+            o.1 = o.1.max(sm.q[i]);
+        }
+    }
+    out
+}
+
+/// The result of `rep` shifted by `shift` (rad per joint), if the trajectory keeps `margin`
+/// from the limits both before and after the shift.
+fn shifted(robot: &Robot, rep: &OcpResult, shift: &[f64], margin: f64) -> Option<OcpResult> {
+    let traj = rep.trajectory.as_ref()?;
+    let range = q_range(robot, traj);
+    for (i, j) in robot.joints.iter().enumerate() {
+        let l = &j.limits;
+        if l.continuous {
+            continue;
+        }
+        let (lo, hi) = range[i];
+        for d in [0.0, shift[i]] {
+            if lo + d < l.q_min + margin || hi + d > l.q_max - margin {
+                return None;
+            }
+        }
+    }
+    let mut r = rep.clone();
+    let mut t = traj.clone();
+    let n = robot.dof();
+    for i in 0..n {
+        t.q0[i] += shift[i];
+        for x in &mut t.nodes {
+            x[i] += shift[i];
+        }
+    }
+    r.trajectory = Some(t);
+    r.solve_ms = 0.0;
+    r.qp_ms = 0.0;
+    Some(r)
+}
+
+/// Solve every pair (in parallel) and pick the fastest optimal one, with the default
+/// [`PlanOptions`].
 ///
 /// With `map`, each pair is first located: different components give `not_connected` without
 /// solving; otherwise the map's path seeds the OCP (straight line if the path query fails).
@@ -70,41 +170,144 @@ pub fn plan_pairs(
     path_settings: &PathSettings,
     s: &OcpSettings,
 ) -> Result<PlanReport, PlanError> {
+    plan_pairs_with(robot, pairs, map, path_settings, s, &PlanOptions::default())
+}
+
+/// [`plan_pairs`] with explicit [`PlanOptions`].
+///
+/// Order of work: the aspect-map queries of all pairs (parallel); then the representatives of
+/// the copy classes, then the remaining copies (each copy reuses its representative's shifted
+/// result when allowed, else is solved), each phase in increasing lower-bound order on a
+/// pool of rayon workers.
+pub fn plan_pairs_with(
+    robot: &Robot,
+    pairs: &[(Vec<f64>, Vec<f64>)],
+    map: Option<&dyn AspectMap>,
+    path_settings: &PathSettings,
+    s: &OcpSettings,
+    opts: &PlanOptions,
+) -> Result<PlanReport, PlanError> {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    use std::sync::Mutex;
     s.validate().map_err(OcpError::from)?;
     let t0 = std::time::Instant::now();
-    let outs: Vec<Result<PairOutcome, OcpError>> = pairs
+    // 1. aspect-map queries
+    let conns: Vec<(Option<bool>, Option<Vec<Vec<f64>>>)> = pairs
         .par_iter()
-        .enumerate()
-        .map(|(index, (q0, qt))| {
-            let (connected, path) = match map {
-                None => (None, None),
-                Some(m) => match m.path(q0, qt, path_settings) {
-                    Ok(p) if p.status == PathStatus::Connected => (Some(true), Some(p.waypoints)),
-                    Ok(p) if p.status == PathStatus::NotConnected || p.status == PathStatus::NotLocated => {
-                        (Some(false), None)
-                    }
-                    _ => (Some(true), None),
-                },
-            };
-            let conn = match (&connected, &path) {
-                (Some(false), _) => Connection::NotConnected,
-                (_, Some(p)) => Connection::Path(p),
-                _ => Connection::Straight,
-            };
-            let result = ocp::solve_pair(robot, q0, qt, conn, s)?;
-            Ok(PairOutcome {
-                index,
-                q0: q0.clone(),
-                qt: qt.clone(),
-                connected,
-                path_points: path.as_ref().map(|p| p.len()).unwrap_or(0),
-                result,
-            })
+        .map(|(q0, qt)| match map {
+            None => (None, None),
+            Some(m) => match m.path(q0, qt, path_settings) {
+                Ok(p) if p.status == PathStatus::Connected => (Some(true), Some(p.waypoints)),
+                Ok(p) if p.status == PathStatus::NotConnected || p.status == PathStatus::NotLocated => {
+                    (Some(false), None)
+                }
+                _ => (Some(true), None),
+            },
         })
         .collect();
-    let mut out = Vec::with_capacity(outs.len());
-    for o in outs {
-        out.push(o?);
+    let lb: Vec<f64> = pairs.iter().map(|(a, b)| duration_lower_bound(robot, a, b)).collect();
+    // 2. copy classes among the pairs that will be solved
+    let mut rep_of: Vec<Option<usize>> = vec![None; pairs.len()];
+    if opts.reuse_copies {
+        let mut first: std::collections::HashMap<Vec<i64>, usize> = std::collections::HashMap::new();
+        for (i, (q0, qt)) in pairs.iter().enumerate() {
+            if conns[i].0 == Some(false) {
+                continue;
+            }
+            match first.entry(copy_key(q0, qt)) {
+                std::collections::hash_map::Entry::Occupied(e) => rep_of[i] = Some(*e.get()),
+                std::collections::hash_map::Entry::Vacant(e) => {
+                    e.insert(i);
+                }
+            }
+        }
+    }
+    let slots: Vec<Mutex<Option<Result<PairOutcome, OcpError>>>> =
+        pairs.iter().map(|_| Mutex::new(None)).collect();
+    let best_t = Mutex::new(f64::INFINITY);
+    let solved = AtomicUsize::new(0);
+    let run_one = |index: usize| {
+        let (q0, qt) = &pairs[index];
+        let (connected, path) = &conns[index];
+        let mk = |result: OcpResult, copy_of: Option<usize>, pruned: bool| PairOutcome {
+            index,
+            q0: q0.clone(),
+            qt: qt.clone(),
+            connected: *connected,
+            path_points: path.as_ref().map(|p| p.len()).unwrap_or(0),
+            lower_bound: lb[index],
+            copy_of,
+            pruned,
+            result,
+        };
+        if *connected == Some(false) {
+            let r = ocp::solve_pair(robot, q0, qt, Connection::NotConnected, s).map(|r| mk(r, None, false));
+            *slots[index].lock().unwrap() = Some(r);
+            return;
+        }
+        if let Some(rep) = rep_of[index] {
+            let reuse = slots[rep].lock().unwrap().as_ref().and_then(|o| match o {
+                Ok(o) if !o.pruned => {
+                    let shift: Vec<f64> = q0.iter().zip(&pairs[rep].0).map(|(a, b)| a - b).collect();
+                    shifted(robot, &o.result, &shift, opts.copy_margin)
+                }
+                _ => None,
+            });
+            if let Some(r) = reuse {
+                let out = mk(r, Some(rep), false);
+                if out.result.status == OcpStatus::Optimal {
+                    let mut b = best_t.lock().unwrap();
+                    *b = b.min(out.result.t.unwrap_or(f64::INFINITY));
+                }
+                *slots[index].lock().unwrap() = Some(Ok(out));
+                return;
+            }
+        }
+        if opts.prune && lb[index] > *best_t.lock().unwrap() {
+            let mut r = ocp::solve_pair(robot, q0, qt, Connection::NotConnected, s);
+            if let Ok(r) = r.as_mut() {
+                r.status = OcpStatus::Pruned;
+            }
+            *slots[index].lock().unwrap() = Some(r.map(|r| mk(r, None, true)));
+            return;
+        }
+        let conn = match path {
+            Some(p) => Connection::Path(p),
+            None => Connection::Straight,
+        };
+        solved.fetch_add(1, Ordering::Relaxed);
+        let r = ocp::solve_pair(robot, q0, qt, conn, s).map(|r| mk(r, None, false));
+        if let Ok(o) = &r {
+            if o.result.status == OcpStatus::Optimal {
+                let mut b = best_t.lock().unwrap();
+                *b = b.min(o.result.t.unwrap_or(f64::INFINITY));
+            }
+        }
+        *slots[index].lock().unwrap() = Some(r);
+    };
+    // 3. representatives, then copies, each in increasing lower-bound order
+    let mut order: Vec<usize> = (0..pairs.len()).collect();
+    order.sort_by(|&a, &b| lb[a].total_cmp(&lb[b]));
+    let phase_a: Vec<usize> = order.iter().copied().filter(|&i| rep_of[i].is_none()).collect();
+    let phase_b: Vec<usize> = order.iter().copied().filter(|&i| rep_of[i].is_some()).collect();
+    for phase in [phase_a, phase_b] {
+        let next = AtomicUsize::new(0);
+        let workers = rayon::current_num_threads().max(1).min(phase.len().max(1));
+        rayon::scope(|sc| {
+            for _ in 0..workers {
+                sc.spawn(|_| loop {
+                    let k = next.fetch_add(1, Ordering::Relaxed);
+                    if k >= phase.len() {
+                        break;
+                    }
+                    run_one(phase[k]);
+                });
+            }
+        });
+    }
+    let mut out = Vec::with_capacity(pairs.len());
+    for sl in slots {
+        out.push(sl.into_inner().unwrap().expect("every pair is processed")?);
     }
     let best = out
         .iter()
@@ -114,7 +317,12 @@ pub fn plan_pairs(
             a.1.result.t.unwrap_or(f64::INFINITY).total_cmp(&b.1.result.t.unwrap_or(f64::INFINITY))
         })
         .map(|(i, _)| i);
-    Ok(PlanReport { pairs: out, best, total_ms: t0.elapsed().as_secs_f64() * 1e3 })
+    Ok(PlanReport {
+        pairs: out,
+        best,
+        total_ms: t0.elapsed().as_secs_f64() * 1e3,
+        solved: solved.into_inner(),
+    })
 }
 
 /// Algorithm 1: the fastest singularity-free motion from pose `z0` to pose `zt` over every
@@ -127,9 +335,22 @@ pub fn ptp(
     path_settings: &PathSettings,
     s: &OcpSettings,
 ) -> Result<PlanReport, PlanError> {
+    ptp_with(robot, z0, zt, map, path_settings, s, &PlanOptions::default())
+}
+
+/// [`ptp`] with explicit [`PlanOptions`].
+pub fn ptp_with(
+    robot: &Robot,
+    z0: &Target,
+    zt: &Target,
+    map: Option<&dyn AspectMap>,
+    path_settings: &PathSettings,
+    s: &OcpSettings,
+    opts: &PlanOptions,
+) -> Result<PlanReport, PlanError> {
     let pairs: Vec<(Vec<f64>, Vec<f64>)> =
         ik::candidate_pairs(robot, z0, zt)?.into_iter().map(|(a, b)| (a.q, b.q)).collect();
-    plan_pairs(robot, &pairs, map, path_settings, s)
+    plan_pairs_with(robot, &pairs, map, path_settings, s, opts)
 }
 
 /// Problem 2: the fastest assembly-mode change from the fixed `q0` (rad) at its own pose.
@@ -140,10 +361,22 @@ pub fn amc(
     path_settings: &PathSettings,
     s: &OcpSettings,
 ) -> Result<PlanReport, PlanError> {
+    amc_with(robot, q0, map, path_settings, s, &PlanOptions::default())
+}
+
+/// [`amc`] with explicit [`PlanOptions`].
+pub fn amc_with(
+    robot: &Robot,
+    q0: &[f64],
+    map: Option<&dyn AspectMap>,
+    path_settings: &PathSettings,
+    s: &OcpSettings,
+    opts: &PlanOptions,
+) -> Result<PlanReport, PlanError> {
     let z = Target::from_q(robot, q0);
     let cands = ik::candidates_q0(robot, q0, &z)?;
     let same_mod_2pi = |q: &[f64]| q.iter().zip(q0).all(|(a, b)| crate::math::angle_distance(*a, *b) < 1e-6);
     let pairs: Vec<(Vec<f64>, Vec<f64>)> =
         cands.into_iter().filter(|c| !same_mod_2pi(&c.q)).map(|c| (q0.to_vec(), c.q)).collect();
-    plan_pairs(robot, &pairs, map, path_settings, s)
+    plan_pairs_with(robot, &pairs, map, path_settings, s, opts)
 }
