@@ -605,7 +605,7 @@ impl Pencil<'_> {
 
     /// The real root angles `(psi, exactly real)` of the quadratic with coefficients `s` (see
     /// [`Pencil::roots_eig`]), and the pivot ratio of the leading coefficient used.
-    fn eig_angles(
+    pub(crate) fn eig_angles(
         &self,
         s: &[SMatrix<f64, 12, 12>; 3],
         deflate: bool,

@@ -88,6 +88,9 @@ const DELTA: [f64; 3] = [0.618_033_988_7, -1.236_067_977_5, 2.213_7];
 const EIG_REAL_TOL: f64 = 1e-4;
 /// Complex QZ eigenvalues with a relative imaginary part below this are tried (real part).
 const QZ_REAL_TOL: f64 = 1e-4;
+/// Looser relative imaginary-part tolerance of the QZ eigenvalues tried for a nearly singular
+/// pencil (every candidate is Newton-polished and kept only if it converges).
+const QZ_REAL_TOL_NEAR_SINGULAR: f64 = 1e-2;
 /// A pencil whose best leading-coefficient pivot ratio is below this counts as nearly singular
 /// (about 0.3 % of random CRX poses).
 const NEAR_SINGULAR_PIVOT: f64 = 1e-3;
@@ -236,6 +239,11 @@ impl<'r> General6r<'r> {
                     min_pivot = min_pivot.min(p);
                     if p < NEAR_SINGULAR_PIVOT {
                         pencil.roots_singular(EIG_REAL_TOL, &mut roots);
+                        // The companion matrix of a nearly singular leading coefficient is
+                        // ill-conditioned: a near-double root can come out as a complex pair
+                        // with a large imaginary part. The QZ of the pencil does not invert the
+                        // leading coefficient; its near-real eigenvalues are candidates too.
+                        let _ = pencil.roots_qz(QZ_REAL_TOL_NEAR_SINGULAR, &mut roots);
                     }
                 }
                 None => {

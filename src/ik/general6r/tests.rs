@@ -603,3 +603,185 @@ fn pivot_gate_is_conservative() {
         assert!(worst < 100.0, "{name}: pivot ratio up to {worst} x 1e-3");
     }
 }
+
+/// Time per phase of the CRX solve (diagnostic, prints us per pose): solver preparation,
+/// elimination, roots, back-substitution, full solve. Run with `cargo test --release --lib
+/// timing_breakdown -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn timing_breakdown() {
+    for name in ROBOTS {
+        let r = bundled(name).unwrap();
+        let s = General6r::new(&r).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let poses: Vec<Frame> = (0..200).map(|_| kinematics::fk(&r, &random_q(&r, &mut rng))).collect();
+        let set = IkSettings::default();
+        let t_new = min_time(&poses, 20, |_| {
+            std::hint::black_box(General6r::new(&r).unwrap());
+        });
+        let dts: Vec<Frame> = poses.iter().map(|t| s.dh_target(t)).collect();
+        let t_pencil = min_time(&dts, 20, |t| {
+            std::hint::black_box(s.forms[0].pencil(t));
+        });
+        let pens: Vec<_> = dts.iter().map(|t| s.forms[0].pencil(t)).collect();
+        let t_roots = min_time(&pens, 20, |p| {
+            let mut v = Vec::new();
+            std::hint::black_box(p.roots_eig(EIG_REAL_TOL, &mut v));
+        });
+        let t_angles = min_time(&pens, 20, |p| {
+            std::hint::black_box(p.eig_angles(&p.s, true, EIG_REAL_TOL));
+        });
+        let roots: Vec<Vec<Root>> = pens
+            .iter()
+            .map(|p| {
+                let mut v = Vec::new();
+                p.roots_eig(EIG_REAL_TOL, &mut v);
+                v
+            })
+            .collect();
+        let idx: Vec<usize> = (0..pens.len()).collect();
+        let t_back = min_time(&idx, 20, |&i| {
+            for r in &roots[i] {
+                std::hint::black_box(pens[i].back_substitute(r));
+            }
+        });
+        let t_solve = min_time(&poses, 20, |t| {
+            std::hint::black_box(s.solve(t, &set));
+        });
+        let nroots: usize = roots.iter().map(|r| r.len()).sum();
+        println!(
+            "{name}: new {t_new:.2} pencil {t_pencil:.2} roots_eig {t_roots:.2} (angles {t_angles:.2}) back {t_back:.2} solve {t_solve:.2} us; {:.1} roots/pose",
+            nroots as f64 / poses.len() as f64
+        );
+    }
+}
+
+/// Regression (near_singular_poses_lose_nothing_100, seed 5): a CRX pose 1e-5 rad from
+/// `det J = 0` whose pencil is nearly singular (pivot ratio about 4e-6). The two nearly merged
+/// roots of the missed pair come out of the companion matrix as complex eigenvalues with a large
+/// imaginary part; the QZ of the pencil (tried for nearly singular pencils) recovers them. All 8
+/// solutions of a 1000-start multi-start Newton (seed 5) are found.
+#[test]
+fn near_singular_pencil_keeps_near_double_roots() {
+    let r = bundled("crx10ial").unwrap();
+    let q = [
+        -1.2157715536963518,
+        -2.2097106726351217,
+        -1.4046105057761535,
+        -1.5682569169773146,
+        -0.0022870070293922865,
+        -3.581051469838737,
+    ];
+    let x = [
+        1.9258210998922962,
+        2.2097106726351265,
+        -1.7369821478136398,
+        1.5733357366131466,
+        -0.002287007030186139,
+        2.702133837339356,
+    ];
+    let t = kinematics::fk(&r, &q);
+    let sols = solve_general_6r(&r, &t, &IkSettings::default());
+    check_solutions(&r, &t, &sols);
+    assert!(contains_reference(&r, &t, &sols, &x, TOL_DISTINCT));
+    let reference = multistart(&r, &t, 1000, 5);
+    for y in &reference {
+        assert!(contains_reference(&r, &t, &sols, y, TOL_DISTINCT), "missed {y:?}");
+    }
+    assert_eq!(sols.len(), 8);
+}
+
+/// Median and p99 (us) of `solve_general_6r` per pose over 1,000 seeded poses (seed 7, each
+/// pose timed as the minimum of 3 calls); run with `cargo test --release --lib
+/// timing_percentiles -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn timing_percentiles() {
+    for name in ROBOTS {
+        let r = bundled(name).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let poses: Vec<Frame> = (0..1000).map(|_| kinematics::fk(&r, &random_q(&r, &mut rng))).collect();
+        let set = IkSettings::default();
+        let mut times: Vec<f64> = poses
+            .iter()
+            .map(|t| {
+                (0..3)
+                    .map(|_| {
+                        let t0 = std::time::Instant::now();
+                        std::hint::black_box(solve_general_6r(&r, t, &set));
+                        t0.elapsed().as_secs_f64() * 1e6
+                    })
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .collect();
+        let solver = General6r::new(&r).unwrap();
+        let near = poses.iter().filter(|t| solver.eliminate(t).1 < NEAR_SINGULAR_PIVOT).count();
+        let slow: Vec<String> = poses
+            .iter()
+            .zip(&times)
+            .filter(|(_, dt)| **dt > 200.0)
+            .map(|(t, _)| format!("{:.1e}", solver.eliminate(t).1))
+            .collect();
+        println!("{name}: {near} of 1000 nearly singular pencils; pivots of the slow poses {slow:?}");
+        times.sort_by(|a, b| a.total_cmp(b));
+        let mean = times.iter().sum::<f64>() / times.len() as f64;
+        println!(
+            "{name}: median {:.1} us, p90 {:.1} us, p99 {:.1} us, mean {mean:.1} us, max {:.1} us",
+            times[500], times[900], times[990], times[999]
+        );
+    }
+}
+
+/// Profiling loop: UR10 poses with a nearly singular pencil (for `perf record`).
+#[test]
+#[ignore]
+fn profile_ur10_near_singular() {
+    let r = bundled("ur10").unwrap();
+    let s = General6r::new(&r).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let poses: Vec<Frame> = (0..1000)
+        .map(|_| kinematics::fk(&r, &random_q(&r, &mut rng)))
+        .filter(|t| s.eliminate(t).1 < NEAR_SINGULAR_PIVOT)
+        .collect();
+    let set = IkSettings::default();
+    let t0 = std::time::Instant::now();
+    for _ in 0..5 {
+        for t in &poses {
+            std::hint::black_box(s.solve(t, &set));
+        }
+    }
+    println!(
+        "{} poses, {:.1} us per pose",
+        poses.len(),
+        t0.elapsed().as_secs_f64() * 1e6 / (5 * poses.len()) as f64
+    );
+}
+
+/// Diagnostic: at the poses where the chosen formulation's pencil is nearly singular, the
+/// pivots and solution counts of the other start-5 formulations.
+#[test]
+#[ignore]
+fn alternate_formulations_survey() {
+    for name in ROBOTS {
+        let r = bundled(name).unwrap();
+        let s = General6r::new(&r).unwrap();
+        let alts: Vec<General6r> = all_choices()[..4]
+            .iter()
+            .map(|c| General6r::with_choices(&r, &[*c], RootMethod::Eig).unwrap())
+            .collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let set = IkSettings::default();
+        for _ in 0..1000 {
+            let t = kinematics::fk(&r, &random_q(&r, &mut rng));
+            if s.eliminate(&t).1 >= NEAR_SINGULAR_PIVOT {
+                continue;
+            }
+            let n = s.solve(&t, &set).len();
+            let line: Vec<String> = alts
+                .iter()
+                .map(|a| format!("{:.0e}/{}", a.eliminate(&t).1, a.solve(&t, &set).len()))
+                .collect();
+            println!("{name}: {n} sols; alternates (pivot/count) {line:?}");
+        }
+    }
+}
