@@ -1,11 +1,16 @@
 //! IK benchmarks: time per `ik::solve` call on 1,000 fixed poses per robot.
 //!
-//! Besides criterion's mean, a custom pass times every pose separately with `std::time::Instant`
-//! (each pose solved `REPS` times, the mean of those is the pose's time) and prints the median
-//! and the 99th percentile over the 1,000 poses, plus the solution-count histogram. For the CRX it
-//! also prints the histogram over 10,000 random poses.
+//! Criterion reports the time per batch of 1,000 poses (mean and median over its samples).
+//! The per-call percentiles come from a custom pass printed first (lines `ik <robot> median ...
+//! p99 ...`): every pose is solved `REPS` times, each call timed with `std::time::Instant`, and
+//! the pose's time is the *minimum* of its `REPS` calls (on a shared machine this removes the
+//! scheduler preemptions of other processes, which otherwise dominate the p99); the median and
+//! the 99th percentile are over the 1,000 poses (seed 7), with the solution-count histogram.
+//! For the CRX it also prints the histogram over 10,000 random poses (seed 11).
 //!
-//! Run: `cargo bench --bench ik` (add `-- --quick` for a shorter criterion pass).
+//! Run: `cargo bench --bench ik` (add `-- --quick` for a shorter criterion pass; a filter that
+//! matches no benchmark, e.g. `cargo bench --bench ik -- none`, prints only the percentiles and
+//! the histogram).
 //! Targets (issue 3): 3R under 2 us per pose, CRX under 50 us per pose with all solutions.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
@@ -42,7 +47,8 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
     sorted[k.min(sorted.len() - 1)]
 }
 
-/// Median and p99 (us) per IK call, and the solution-count histogram.
+/// Median and p99 (us) per IK call (per pose the minimum of `REPS` calls), and the
+/// solution-count histogram.
 fn percentiles(name: &str) {
     let r = bundled(name).unwrap();
     let s = IkSettings::default();
@@ -54,12 +60,14 @@ fn percentiles(name: &str) {
     let mut times = Vec::with_capacity(POSES);
     let mut hist = [0usize; 17];
     for t in &targets {
-        let t0 = Instant::now();
+        let mut best = f64::INFINITY;
         let mut n = 0;
         for _ in 0..REPS {
+            let t0 = Instant::now();
             n = black_box(ik::solve(&r, black_box(t), &s).unwrap()).solutions.len();
+            best = best.min(t0.elapsed().as_secs_f64() * 1e6);
         }
-        times.push(t0.elapsed().as_secs_f64() / REPS as f64 * 1e6);
+        times.push(best);
         hist[n.min(16)] += 1;
     }
     times.sort_by(|a, b| a.total_cmp(b));

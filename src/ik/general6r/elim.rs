@@ -596,11 +596,23 @@ impl Pencil<'_> {
     /// leading coefficient used (near 0 for a nearly singular pencil), `None` if every leading
     /// coefficient is numerically singular (singular pencil) or the QR iteration failed.
     pub fn roots_eig(&self, real_tol: f64, out: &mut Vec<Root>) -> Option<f64> {
-        let (q, psis) = self.eig_angles(&self.s, true, real_tol)?;
+        self.roots_eig_loose(real_tol, real_tol, out).map(|(q, _)| q)
+    }
+
+    /// [`Pencil::roots_eig`], also counting the complex conjugate pairs that are nearly real
+    /// at the looser tolerance `loose_tol` but not at `real_tol` (suspects: a near-double root
+    /// split by rounding). Returns the pivot ratio and that count.
+    pub fn roots_eig_loose(
+        &self,
+        real_tol: f64,
+        loose_tol: f64,
+        out: &mut Vec<Root>,
+    ) -> Option<(f64, usize)> {
+        let (q, psis, loose) = self.eig_angles(&self.s, true, real_tol, loose_tol)?;
         for (psi, real) in psis {
             out.push(Root { psi3: psi, v: self.null_vector(psi), real });
         }
-        Some(q)
+        Some((q, loose))
     }
 
     /// The real root angles `(psi, exactly real)` of the quadratic with coefficients `s` (see
@@ -610,7 +622,8 @@ impl Pencil<'_> {
         s: &[SMatrix<f64, 12, 12>; 3],
         deflate: bool,
         real_tol: f64,
-    ) -> Option<(f64, Vec<(f64, bool)>)> {
+        loose_tol: f64,
+    ) -> Option<(f64, Vec<(f64, bool)>, usize)> {
         use std::f64::consts::PI;
         let a = (s[0] + s[2]) * 0.5;
         let b = (s[0] - s[2]) * 0.5;
@@ -693,6 +706,7 @@ impl Pencil<'_> {
         };
         let (wr, wi) = super::eig::eigenvalues(&mut cm, n)?;
         let mut psis = Vec::with_capacity(n);
+        let mut loose = 0;
         for (re, im) in wr.iter().zip(wi.iter()).take(n) {
             if *im < 0.0 {
                 continue; // one of each conjugate pair
@@ -700,9 +714,11 @@ impl Pencil<'_> {
             let mag = re.hypot(*im);
             if *im == 0.0 || *im <= real_tol * (1.0 + mag) {
                 psis.push((psi0 + 2.0 * re.atan(), *im == 0.0));
+            } else if *im <= loose_tol * (1.0 + mag) {
+                loose += 1;
             }
         }
-        Some((q, psis))
+        Some((q, psis, loose))
     }
 
     /// Roots of a (nearly) singular pencil, by a rank-completing perturbation (Hochstenbach,
@@ -745,7 +761,7 @@ impl Pencil<'_> {
                 }
             }
         }
-        let Some((_, psis)) = self.eig_angles(&sp, false, real_tol) else {
+        let Some((_, psis, _)) = self.eig_angles(&sp, false, real_tol, real_tol) else {
             return;
         };
         for (psi, _) in psis {

@@ -45,8 +45,15 @@
 //! A regular formulation can still become *nearly* singular at particular poses (for the CRX
 //! about 0.3 % of random poses, e.g. close to poses where pairs of solutions share joints 2
 //! and 3): there the null vectors are unreliable. This is detected from the pivots of the
-//! leading coefficient (`NEAR_SINGULAR_PIVOT`), and then two slightly moved poses are solved
-//! as well and their solutions Newton-polished back onto the target.
+//! leading coefficient (`NEAR_SINGULAR_PIVOT`). The standard pass is then trusted only if the
+//! pivot ratio is not tiny (`NEAR_SINGULAR_TRUST`), every root started close to its own
+//! solution, no complex eigenvalue pair is nearly real (`EIG_LOOSE_TOL`) and the count is even.
+//! Otherwise a rescue pass adds the roots of the rank-completed pencil, the near-real QZ
+//! eigenvalues of the pencil (a near-double root can come out of the ill-conditioned companion
+//! matrix as a complex pair with a large imaginary part; the QZ does not invert the leading
+//! coefficient), and the solutions of two slightly moved poses, all Newton-polished onto the
+//! target. Every candidate of any pass is kept only if Newton converges to residual
+//! `<= tol_residual`, and deduplicated after polishing.
 
 pub mod dh;
 pub mod eig;
@@ -91,6 +98,11 @@ const QZ_REAL_TOL: f64 = 1e-4;
 /// Looser relative imaginary-part tolerance of the QZ eigenvalues tried for a nearly singular
 /// pencil (every candidate is Newton-polished and kept only if it converges).
 const QZ_REAL_TOL_NEAR_SINGULAR: f64 = 1e-2;
+/// Complex companion eigenvalues with `|Im u| <= EIG_LOOSE_TOL (1 + |u|)` (but above
+/// `EIG_REAL_TOL`) make a nearly singular pencil untrusted.
+const EIG_LOOSE_TOL: f64 = 1e-1;
+/// A nearly singular pencil with a pivot ratio at least this may be trusted (see `solve`).
+const NEAR_SINGULAR_TRUST: f64 = 1e-5;
 /// A pencil whose best leading-coefficient pivot ratio is below this counts as nearly singular
 /// (about 0.3 % of random CRX poses).
 const NEAR_SINGULAR_PIVOT: f64 = 1e-3;
@@ -221,30 +233,26 @@ impl<'r> General6r<'r> {
         std::array::from_fn(|i| wrap_to_pi(theta[i] - self.dh.offset[i]))
     }
 
-    /// Eliminate and find the roots of every formulation; also the smallest pivot ratio of the
-    /// leading coefficients used (near 0 when a pencil is nearly singular; 1 with the QZ).
-    fn eliminate(&self, target: &Frame) -> (Vec<Eliminated<'_>>, f64) {
+    /// Eliminate and find the roots of every formulation (see [`Elimination`]). With `rescue`,
+    /// the extra roots of nearly singular pencils ([`Eliminated::add_rescue_roots`]) are
+    /// included.
+    fn eliminate(&self, target: &Frame, rescue: bool) -> Elimination<'_> {
         let t = self.dh_target(target);
         let mut min_pivot: f64 = 1.0;
+        let mut loose = 0;
         let mut out = Vec::with_capacity(self.forms.len());
         for f in self.forms.iter() {
             let pencil = f.pencil(&t);
             let mut roots: Vec<Root> = Vec::with_capacity(16);
             let ok = match self.method {
-                RootMethod::Eig => pencil.roots_eig(EIG_REAL_TOL, &mut roots),
+                RootMethod::Eig => pencil.roots_eig_loose(EIG_REAL_TOL, EIG_LOOSE_TOL, &mut roots),
                 RootMethod::Qz => None,
             };
-            match ok {
-                Some(p) => {
+            let pivot = match ok {
+                Some((p, l)) => {
                     min_pivot = min_pivot.min(p);
-                    if p < NEAR_SINGULAR_PIVOT {
-                        pencil.roots_singular(EIG_REAL_TOL, &mut roots);
-                        // The companion matrix of a nearly singular leading coefficient is
-                        // ill-conditioned: a near-double root can come out as a complex pair
-                        // with a large imaginary part. The QZ of the pencil does not invert the
-                        // leading coefficient; its near-real eigenvalues are candidates too.
-                        let _ = pencil.roots_qz(QZ_REAL_TOL_NEAR_SINGULAR, &mut roots);
-                    }
+                    loose += l;
+                    p
                 }
                 None => {
                     if self.method == RootMethod::Eig {
@@ -253,19 +261,26 @@ impl<'r> General6r<'r> {
                     roots.clear();
                     // Singular leading coefficient everywhere, or QZ requested: the QZ.
                     let _ = pencil.roots_qz(QZ_REAL_TOL, &mut roots);
+                    1.0
                 }
-            }
+            };
             let groups = clusters(&roots, CLUSTER_GAP);
-            out.push(Eliminated { pencil, roots, groups });
+            let mut e = Eliminated { pencil, roots, groups, pivot };
+            if rescue {
+                let mut extra = Vec::new();
+                e.add_rescue_roots(&mut extra);
+                e.roots.extend(extra);
+            }
+            out.push(e);
         }
-        (out, min_pivot)
+        Elimination { forms: out, min_pivot, loose }
     }
 
     /// Raw candidates (robot joint values, rad, wrapped, not polished) of every formulation:
     /// one per root, and those separating every cluster of close roots.
     pub fn candidates(&self, target: &Frame) -> Vec<[f64; 6]> {
         let mut out = Vec::new();
-        for e in self.eliminate(target).0 {
+        for e in self.eliminate(target, true).forms {
             let mut roots = e.roots.clone();
             for c in &e.groups {
                 e.pencil.cluster_roots(c.center, c.members.len(), &mut roots);
@@ -303,10 +318,17 @@ impl<'r> General6r<'r> {
             jacs.push(p.jacobian);
             good.then_some(out.len() - 1)
         };
-        let (elims, min_pivot) = self.eliminate(target);
-        for e in &elims {
+        let elim = self.eliminate(target, false);
+        // Whether every root of every pencil started close to its own solution (accurate null
+        // vectors, no two roots on one solution).
+        let mut all_good = true;
+        for e in &elim.forms {
             let found: Vec<Option<usize>> =
                 e.roots.iter().map(|r| try_add(self.to_q(&e.pencil.back_substitute(r)), &mut out)).collect();
+            let mut own: Vec<usize> = found.iter().flatten().copied().collect();
+            own.sort_unstable();
+            own.dedup();
+            all_good &= own.len() == e.roots.len();
             // A cluster of k close roots whose candidates did not start close to k distinct
             // solutions: separate its null vectors.
             for c in &e.groups {
@@ -322,9 +344,24 @@ impl<'r> General6r<'r> {
                 }
             }
         }
-        if min_pivot < NEAR_SINGULAR_PIVOT {
-            // Nearly singular pencil (the pose is close to one where the elimination
-            // degenerates): also solve slightly moved poses and polish back.
+        // A nearly singular pencil (the pose is close to one where the elimination degenerates)
+        // is trusted only if it is not too close, every root gave its own solution from an
+        // accurate start, no eigenvalue pair is suspiciously close to real and the count is even
+        // (real roots of a real pencil of even degree come in even numbers; a lost root of a
+        // near-double pair leaves it odd).
+        let trusted =
+            elim.min_pivot >= NEAR_SINGULAR_TRUST && all_good && elim.loose == 0 && out.len() % 2 == 0;
+        if elim.min_pivot < NEAR_SINGULAR_PIVOT && !trusted {
+            for e in &elim.forms {
+                if e.pivot < NEAR_SINGULAR_PIVOT {
+                    let mut extra = Vec::new();
+                    e.add_rescue_roots(&mut extra);
+                    for r in &extra {
+                        try_add(self.to_q(&e.pencil.back_substitute(r)), &mut out);
+                    }
+                }
+            }
+            // Also solve slightly moved poses and polish back.
             for k in 0..2 {
                 for q in self.candidates(&perturbed(target, k, self.robot.char_length)) {
                     try_add(q, &mut out);
@@ -360,6 +397,32 @@ struct Eliminated<'f> {
     pencil: elim::Pencil<'f>,
     roots: Vec<Root>,
     groups: Vec<Cluster>,
+    /// Pivot ratio of the leading coefficient (1 for the QZ).
+    pivot: f64,
+}
+
+impl Eliminated<'_> {
+    /// For a nearly singular pencil (`pivot < NEAR_SINGULAR_PIVOT`): the roots of the
+    /// rank-completed pencil ([`elim::Pencil::roots_singular`]) and the near-real QZ
+    /// eigenvalues. The companion matrix of a nearly singular leading coefficient is
+    /// ill-conditioned: a near-double root can come out as a complex pair with a large
+    /// imaginary part; the QZ does not invert the leading coefficient.
+    fn add_rescue_roots(&self, out: &mut Vec<Root>) {
+        if self.pivot < NEAR_SINGULAR_PIVOT {
+            self.pencil.roots_singular(EIG_REAL_TOL, out);
+            let _ = self.pencil.roots_qz(QZ_REAL_TOL_NEAR_SINGULAR, out);
+        }
+    }
+}
+
+/// Every formulation's elimination for one pose.
+struct Elimination<'f> {
+    forms: Vec<Eliminated<'f>>,
+    /// Smallest pivot ratio of the leading coefficients used (near 0 when a pencil is nearly
+    /// singular; 1 with the QZ).
+    min_pivot: f64,
+    /// Complex eigenvalue pairs nearly real at `EIG_LOOSE_TOL` but not at `EIG_REAL_TOL`.
+    loose: usize,
 }
 
 /// Roots closer than `CLUSTER_GAP`: circular mean and member indices.

@@ -629,7 +629,7 @@ fn timing_breakdown() {
             std::hint::black_box(p.roots_eig(EIG_REAL_TOL, &mut v));
         });
         let t_angles = min_time(&pens, 20, |p| {
-            std::hint::black_box(p.eig_angles(&p.s, true, EIG_REAL_TOL));
+            std::hint::black_box(p.eig_angles(&p.s, true, EIG_REAL_TOL, EIG_REAL_TOL));
         });
         let roots: Vec<Vec<Root>> = pens
             .iter()
@@ -715,12 +715,13 @@ fn timing_percentiles() {
             })
             .collect();
         let solver = General6r::new(&r).unwrap();
-        let near = poses.iter().filter(|t| solver.eliminate(t).1 < NEAR_SINGULAR_PIVOT).count();
+        let near =
+            poses.iter().filter(|t| solver.eliminate(t, false).min_pivot < NEAR_SINGULAR_PIVOT).count();
         let slow: Vec<String> = poses
             .iter()
             .zip(&times)
             .filter(|(_, dt)| **dt > 200.0)
-            .map(|(t, _)| format!("{:.1e}", solver.eliminate(t).1))
+            .map(|(t, _)| format!("{:.1e}", solver.eliminate(t, false).min_pivot))
             .collect();
         println!("{name}: {near} of 1000 nearly singular pencils; pivots of the slow poses {slow:?}");
         times.sort_by(|a, b| a.total_cmp(b));
@@ -741,7 +742,7 @@ fn profile_ur10_near_singular() {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let poses: Vec<Frame> = (0..1000)
         .map(|_| kinematics::fk(&r, &random_q(&r, &mut rng)))
-        .filter(|t| s.eliminate(t).1 < NEAR_SINGULAR_PIVOT)
+        .filter(|t| s.eliminate(t, false).min_pivot < NEAR_SINGULAR_PIVOT)
         .collect();
     let set = IkSettings::default();
     let t0 = std::time::Instant::now();
@@ -755,33 +756,4 @@ fn profile_ur10_near_singular() {
         poses.len(),
         t0.elapsed().as_secs_f64() * 1e6 / (5 * poses.len()) as f64
     );
-}
-
-/// Diagnostic: at the poses where the chosen formulation's pencil is nearly singular, the
-/// pivots and solution counts of the other start-5 formulations.
-#[test]
-#[ignore]
-fn alternate_formulations_survey() {
-    for name in ROBOTS {
-        let r = bundled(name).unwrap();
-        let s = General6r::new(&r).unwrap();
-        let alts: Vec<General6r> = all_choices()[..4]
-            .iter()
-            .map(|c| General6r::with_choices(&r, &[*c], RootMethod::Eig).unwrap())
-            .collect();
-        let mut rng = ChaCha8Rng::seed_from_u64(7);
-        let set = IkSettings::default();
-        for _ in 0..1000 {
-            let t = kinematics::fk(&r, &random_q(&r, &mut rng));
-            if s.eliminate(&t).1 >= NEAR_SINGULAR_PIVOT {
-                continue;
-            }
-            let n = s.solve(&t, &set).len();
-            let line: Vec<String> = alts
-                .iter()
-                .map(|a| format!("{:.0e}/{}", a.eliminate(&t).1, a.solve(&t, &set).len()))
-                .collect();
-            println!("{name}: {n} sols; alternates (pivot/count) {line:?}");
-        }
-    }
 }
