@@ -131,6 +131,12 @@ fn print_report(r: &ScanReport) {
             }
         );
     }
+    if r.refinements > 0 {
+        println!(
+            "refinement       {} pass(es); verdict from a {} map at {:?} cells; {} candidate path(s) failed the re-check",
+            r.refinements, r.mode, r.resolution, r.rejected_candidates
+        );
+    }
     if r.disagreement == Some(true) {
         println!("WARNING          the map verdict and the cusp verdict disagree");
     }
@@ -175,6 +181,8 @@ pub const SWEEP_COLUMNS: &[&str] = &[
     "max_iks_per_aspect",
     "change_fraction",
     "witness_position",
+    "refinements",
+    "mode",
     "seconds",
 ];
 
@@ -196,6 +204,8 @@ pub fn sweep_row(rep: &ScanReport) -> Row {
             .as_ref()
             .map(|w| format!("{:.4} {:.4} {:.4}", w.position[0], w.position[1], w.position[2]))
             .unwrap_or_default(),
+        rep.refinements.to_string(),
+        rep.mode.to_string(),
         format!("{:.4}", rep.seconds),
     ];
     SWEEP_COLUMNS.iter().zip(vals).map(|(k, v)| (k.to_string(), v)).collect()

@@ -28,17 +28,21 @@ use std::f64::consts::PI;
 #[derive(Clone, Debug, Serialize, serde::Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct CuspSettings {
-    /// Newton start points per joint on the `(q2, q3)` torus. Default 96.
+    /// Grid cells per joint on the `(q2, q3)` torus (Newton start cells). Default 192.
     pub grid: usize,
     /// Accept a root when `|D|` and the normalised `|C|` are below this. Default 1e-9.
     pub tol: f64,
     /// Two roots closer than this (rad, torus sup-distance) are one. Default 1e-5.
     pub tol_dedupe: f64,
+    /// Start Newton in every grid cell near the singular curve (slow, the reference) instead
+    /// of only in the cells where the tangency function `C` changes sign along the curve.
+    /// Default false.
+    pub exhaustive: bool,
 }
 
 impl Default for CuspSettings {
     fn default() -> Self {
-        CuspSettings { grid: 96, tol: 1e-9, tol_dedupe: 1e-5 }
+        CuspSettings { grid: 192, tol: 1e-9, tol_dedupe: 1e-5, exhaustive: false }
     }
 }
 
@@ -197,7 +201,13 @@ pub fn image_reverses(r: &Robot, c: [f64; 2], s: f64) -> bool {
     let pa = img(on_curve(x0 + t * s)) - p0;
     let pb = img(on_curve(x0 - t * s)) - p0;
     // A stationary image (a degenerate curve along which FK is constant) is not a cusp.
-    pa.norm() > 1e-9 * s && pb.norm() > 1e-9 * s && pa.normalize().dot(&pb.normalize()) > 0.9
+    let reverses = pa.norm() > 1e-9 * s && pb.norm() > 1e-9 * s && pa.normalize().dot(&pb.normalize()) > 0.9;
+    // And the tangency function C has a simple zero there (changes sign along the curve): a
+    // double zero where the kernel only touches the tangent is not a cusp.
+    let col = best_column(r, &x0);
+    let (_, ca, _) = residual(r, &on_curve(x0 + t * s), col);
+    let (_, cb, _) = residual(r, &on_curve(x0 - t * s), col);
+    reverses && (ca > 0.0) != (cb > 0.0)
 }
 
 /// Find every cusp point of a 3R positioning robot on the `(q2, q3)` torus.
@@ -214,20 +224,84 @@ pub fn find_cusps(robot: &Robot, settings: &CuspSettings) -> Option<CuspVerdict>
     }
     let n = settings.grid.max(8);
     let step = 2.0 * PI / n as f64;
-    let roots: Vec<Vector2<f64>> = (0..n * n)
-        .into_par_iter()
-        .filter_map(|idx| {
-            let (i, j) = (idx / n, idx % n);
-            let start = Vector2::new(-PI + (i as f64 + 0.5) * step, -PI + (j as f64 + 0.5) * step);
-            // Only start near the singular curve: |D| small relative to its gradient times a cell.
-            let (d, g) = det_j_gradient(robot, &[0.0, start[0], start[1]]);
-            let gn = (g[1] * g[1] + g[2] * g[2]).sqrt();
-            if d.abs() > 2.0 * gn * step {
-                return None;
-            }
-            newton(robot, start, settings.tol)
-        })
-        .collect();
+    let roots: Vec<Vector2<f64>> = if settings.exhaustive {
+        (0..n * n)
+            .into_par_iter()
+            .filter_map(|idx| {
+                let (i, j) = (idx / n, idx % n);
+                let start = Vector2::new(-PI + (i as f64 + 0.5) * step, -PI + (j as f64 + 0.5) * step);
+                // Only start near the singular curve: |D| small relative to its gradient times a cell.
+                let (d, g) = det_j_gradient(robot, &[0.0, start[0], start[1]]);
+                let gn = (g[1] * g[1] + g[2] * g[2]).sqrt();
+                if d.abs() > 2.0 * gn * step {
+                    return None;
+                }
+                newton(robot, start, settings.tol)
+            })
+            .collect()
+    } else {
+        // D on the grid nodes; a cell the singular curve crosses has corners of both signs.
+        let node = |i: usize, j: usize| Vector2::new(-PI + i as f64 * step, -PI + j as f64 * step);
+        let dvals: Vec<f64> = (0..n * n)
+            .map(|idx| {
+                crate::kinematics::det_j(robot, &[0.0, node(idx / n, idx % n)[0], node(idx / n, idx % n)[1]])
+            })
+            .collect();
+        let dv = |i: usize, j: usize| dvals[(i % n) * n + (j % n)];
+        (0..n * n)
+            .filter_map(|idx| {
+                let (i, j) = (idx / n, idx % n);
+                let corners = [(i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1)];
+                let vals: Vec<f64> = corners.iter().map(|&(a, b)| dv(a, b)).collect();
+                if vals.iter().all(|&v| v > 0.0) || vals.iter().all(|&v| v < 0.0) {
+                    return None;
+                }
+                let centre = node(i, j) + Vector2::new(0.5 * step, 0.5 * step);
+                // Crossings of D = 0 on the cell's edges (linear interpolation).
+                let mut cross = Vec::new();
+                for e in 0..4 {
+                    let (v0, v1) = (vals[e], vals[(e + 1) % 4]);
+                    if (v0 > 0.0) != (v1 > 0.0) {
+                        let (a, b) = (corners[e], corners[(e + 1) % 4]);
+                        let t = if v0 == v1 { 0.5 } else { v0 / (v0 - v1) };
+                        let pa = node(a.0, a.1);
+                        let pb = node(b.0, b.1);
+                        cross.push(pa + (pb - pa) * t.clamp(0.0, 1.0));
+                    }
+                }
+                if cross.len() == 2 {
+                    // C (with one kernel column for the cell, so its sign is consistent) at
+                    // both crossings: a cusp inside the cell makes it change sign.
+                    let col = best_column(robot, &centre);
+                    // Project the interpolated crossings onto D = 0 (two gradient steps).
+                    let project = |mut x: Vector2<f64>| {
+                        for _ in 0..2 {
+                            let (d, g) = det_j_gradient(robot, &[0.0, x[0], x[1]]);
+                            let gv = Vector2::new(g[1], g[2]);
+                            let g2 = gv.norm_squared();
+                            if g2 > 0.0 {
+                                let dx = gv * (d / g2);
+                                if dx.norm() < step {
+                                    x -= dx;
+                                }
+                            }
+                        }
+                        x
+                    };
+                    let (_, c0, s0) = residual(robot, &project(cross[0]), col);
+                    let (_, c1, s1) = residual(robot, &project(cross[1]), col);
+                    let small = |c: f64, s: f64| s > 0.0 && (c / s).abs() < 0.1;
+                    if (c0 > 0.0) == (c1 > 0.0) && !small(c0, s0) && !small(c1, s1) {
+                        return None;
+                    }
+                }
+                Some(centre)
+            })
+            .collect::<Vec<_>>()
+            .into_par_iter()
+            .filter_map(|start| newton(robot, start, settings.tol))
+            .collect()
+    };
     let mut cusps: Vec<[f64; 2]> = Vec::new();
     for r in roots {
         if !cusps

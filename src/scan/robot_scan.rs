@@ -10,7 +10,7 @@
 use super::cusps::{find_cusps, CuspSettings, CuspVerdict};
 use crate::aspects::{self, AspectError, AspectMap, AspectSettings, Domain, Evidence, PathSettings};
 use crate::ik::{self, IkSettings, Target};
-use crate::kinematics::{self, det_j_gradient, scaled_det};
+use crate::kinematics::{self, det_j_gradient};
 use crate::robot::{Robot, Task};
 use rand::{Rng, SeedableRng};
 use rayon::prelude::*;
@@ -44,6 +44,12 @@ pub struct ScanSettings {
     pub ik: IkSettings,
     /// Path settings for the witness.
     pub path: PathSettings,
+    /// Refinement passes when the first map is inconclusive (0 = none). Default 3. See
+    /// [`scan_robot`] for when a pass runs and what it changes.
+    pub refine: usize,
+    /// Witness candidates (pairs of IKS in one component) whose path is tried per pass.
+    /// Default 20.
+    pub witness_tries: usize,
 }
 
 impl Default for ScanSettings {
@@ -59,6 +65,8 @@ impl Default for ScanSettings {
             cusps: CuspSettings::default(),
             ik: IkSettings::default(),
             path: PathSettings::default(),
+            refine: 3,
+            witness_tries: 20,
         }
     }
 }
@@ -121,6 +129,13 @@ pub struct ScanReport {
     pub cusp: Option<CuspVerdict>,
     /// Map verdict and cusp verdict disagree (3R, generic robots only).
     pub disagreement: Option<bool>,
+    /// Refinement passes run after the first map (see [`ScanSettings::refine`]).
+    pub refinements: usize,
+    /// Grid cells per relevant joint of the map the verdict comes from.
+    pub resolution: Vec<usize>,
+    /// Witness candidates whose path failed its dense re-check, over all passes (a grid
+    /// "leak": the coarse map joined two regions that a singularity separates).
+    pub rejected_candidates: usize,
     /// Wall time (s).
     pub seconds: f64,
     /// Notes (e.g. witness candidates whose path failed its re-check).
@@ -238,28 +253,25 @@ fn analyse_pose(
     Some(PoseOutcome { sample, distinct, max_share, pair })
 }
 
-/// Scan one robot.
-pub fn scan_robot(robot: &Robot, settings: &ScanSettings) -> Result<ScanReport, ScanError> {
-    let t0 = std::time::Instant::now();
-    if settings.poses == 0 {
-        return Err(ScanError::Settings("poses must be >= 1".into()));
-    }
-    if !(0.0..=1.0).contains(&settings.boundary_fraction) {
-        return Err(ScanError::Settings("boundary_fraction must be in [0, 1]".into()));
-    }
-    let map = aspects::build(robot, &settings.aspects)?;
-    let comps = map.components();
-    let components_pos = comps.iter().filter(|c| c.sign > 0).count();
-    let components_neg = comps.iter().filter(|c| c.sign < 0).count();
-    let domain = map.domain();
-    // Samples: deterministic per index (a seed per sample), so results do not depend on the
-    // thread count.
-    let n_boundary = (settings.poses as f64 * settings.boundary_fraction).round() as usize;
-    let samples: Vec<Vec<f64>> = (0..settings.poses)
+/// Draw the pose-sampling configurations of one pass: `poses` configurations (the first
+/// `boundary_fraction` of them next to a `det J = 0` boundary), then `cusp_samples` around each
+/// cusp configuration. `pass` changes the seeds so that a refinement pass adds new samples.
+fn draw_samples(
+    robot: &Robot,
+    domain: Domain,
+    settings: &ScanSettings,
+    cusp: Option<&CuspVerdict>,
+    poses: usize,
+    cusp_samples: usize,
+    pass: u64,
+) -> Vec<Vec<f64>> {
+    let n_boundary = (poses as f64 * settings.boundary_fraction).round() as usize;
+    let base = settings.seed.wrapping_add(pass.wrapping_mul(0x5851_F42D_4C95_7F2D));
+    // Deterministic per index (a seed per sample): results do not depend on the thread count.
+    let mut samples: Vec<Vec<f64>> = (0..poses)
         .map(|k| {
-            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(
-                settings.seed.wrapping_mul(0x9E37_79B9).wrapping_add(k as u64),
-            );
+            let mut rng =
+                rand_chacha::ChaCha8Rng::seed_from_u64(base.wrapping_mul(0x9E37_79B9).wrapping_add(k as u64));
             let q = uniform(robot, domain, &mut rng);
             if k < n_boundary {
                 near_boundary(robot, q.clone(), &mut rng).unwrap_or(q)
@@ -270,52 +282,36 @@ pub fn scan_robot(robot: &Robot, settings: &ScanSettings) -> Result<ScanReport, 
         .collect();
     // For 3R robots, also sample around the cusp configurations: the regions where IKS share
     // an aspect are thinnest there. (The verdict still rests on the map and a verified path.)
-    let cusp = if settings.cusp_verdict && robot.task == Task::Position {
-        find_cusps(robot, &settings.cusps)
-    } else {
-        None
-    };
-    let mut samples = samples;
-    if let Some(c) = &cusp {
+    if let Some(c) = cusp {
         for (k, cq) in c.cusps.iter().enumerate() {
-            for m in 0..settings.cusp_samples {
-                let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(
-                    settings.seed ^ (0xC05F_0000 + (k * 100_000 + m) as u64),
-                );
-                let r = 10f64.powf(rng.random_range(-3.0..-1.0));
+            for m in 0..cusp_samples {
+                let mut rng =
+                    rand_chacha::ChaCha8Rng::seed_from_u64(base ^ (0xC05F_0000 + (k * 100_000 + m) as u64));
+                let r = 10f64.powf(rng.random_range(-3.5..-1.0));
                 let a = rng.random_range(0.0..std::f64::consts::TAU);
                 samples.push(vec![rng.random_range(-3.0..3.0), cq[0] + r * a.cos(), cq[1] + r * a.sin()]);
             }
         }
     }
-    let outcomes: Vec<PoseOutcome> = samples
-        .into_par_iter()
-        .filter_map(|q| {
-            // Samples outside the domain's admissible set still give valid poses.
-            let _ = scaled_det(robot, &q);
-            analyse_pose(robot, map.as_map(), q, settings)
-        })
-        .collect();
-    let mut notes = Vec::new();
-    let mut hist = vec![0usize; 17];
-    let mut with_change = 0;
-    let mut max_share = 0;
-    let mut max_iks = 0;
-    for o in &outcomes {
-        let d = o.distinct.min(16);
-        hist[d] += 1;
-        max_iks = max_iks.max(o.distinct);
-        max_share = max_share.max(o.max_share);
-        if o.pair.is_some() {
-            with_change += 1;
-        }
-    }
-    while hist.len() > 1 && *hist.last().unwrap() == 0 {
-        hist.pop();
-    }
+    samples
+}
+
+/// Outcome of one pass (one map, one set of samples).
+struct Pass {
+    outcomes: Vec<PoseOutcome>,
+    witness: Option<Witness>,
+    rejected: usize,
+    notes: Vec<String>,
+}
+
+fn run_pass(robot: &Robot, map: &dyn AspectMap, samples: Vec<Vec<f64>>, settings: &ScanSettings) -> Pass {
+    let outcomes: Vec<PoseOutcome> =
+        samples.into_par_iter().filter_map(|q| analyse_pose(robot, map, q, settings)).collect();
     // Witness: the first candidate pair whose path passes the dense re-check.
     let mut witness = None;
-    for o in outcomes.iter().filter(|o| o.pair.is_some()).take(20) {
+    let mut rejected = 0;
+    let mut notes = Vec::new();
+    for o in outcomes.iter().filter(|o| o.pair.is_some()).take(settings.witness_tries.max(1)) {
         let (qa, qb, c) = o.pair.clone().unwrap();
         match map.path(&qa, &qb, &settings.path) {
             Ok(p) if p.connected() => {
@@ -333,16 +329,132 @@ pub fn scan_robot(robot: &Robot, settings: &ScanSettings) -> Result<ScanReport, 
                 });
                 break;
             }
-            Ok(p) => notes.push(format!("witness candidate rejected: {}", p.reason)),
-            Err(e) => notes.push(format!("witness candidate rejected: {e}")),
+            Ok(p) => {
+                rejected += 1;
+                if rejected <= 3 {
+                    notes.push(format!("witness candidate rejected: {}", p.reason));
+                }
+            }
+            Err(e) => {
+                rejected += 1;
+                if rejected <= 3 {
+                    notes.push(format!("witness candidate rejected: {e}"));
+                }
+            }
         }
     }
+    Pass { outcomes, witness, rejected, notes }
+}
+
+/// Scan one robot.
+///
+/// # Refinement
+/// A pass builds the map, samples poses, and tries to verify a witness. When a pass ends
+/// without a witness and either (a) some candidate pair's path failed its dense re-check (the
+/// grid joined regions a singularity separates: a "leak"), or (b) the robot is a generic 3R
+/// whose cusp verdict says cuspidal, another pass runs (at most [`ScanSettings::refine`]):
+/// after a leak, the same grid in certified mode (no leaks: a certified component is a proof),
+/// or twice the resolution if already certified; otherwise twice the resolution and twice the
+/// poses and cusp samples (new seeds). The map verdict stays independent of the cusp verdict
+/// in what it asserts: "cuspidal" always rests on a verified path in the final map; the cusp
+/// verdict only decides whether more effort is spent. The report's statistics are those of
+/// the last pass. When the map finds a witness and the cusp search found no cusp, the cusp
+/// search is repeated on a grid twice as fine.
+pub fn scan_robot(robot: &Robot, settings: &ScanSettings) -> Result<ScanReport, ScanError> {
+    let t0 = std::time::Instant::now();
+    if settings.poses == 0 {
+        return Err(ScanError::Settings("poses must be >= 1".into()));
+    }
+    if !(0.0..=1.0).contains(&settings.boundary_fraction) {
+        return Err(ScanError::Settings("boundary_fraction must be in [0, 1]".into()));
+    }
+    let mut cusp = if settings.cusp_verdict && robot.task == Task::Position {
+        find_cusps(robot, &settings.cusps)
+    } else {
+        None
+    };
+    let cusp_says = cusp.as_ref().filter(|c| c.genericity.is_generic()).map(|c| c.cuspidal);
+    let mut aspects_settings = settings.aspects.clone();
+    let (mut poses, mut cusp_samples) = (settings.poses, settings.cusp_samples);
+    let mut notes = Vec::new();
+    let mut rejected = 0;
+    let mut refinements = 0;
+    let (map, pass) = loop {
+        let map = aspects::build(robot, &aspects_settings)?;
+        let samples = draw_samples(
+            robot,
+            map.domain(),
+            settings,
+            cusp.as_ref(),
+            poses,
+            cusp_samples,
+            refinements as u64,
+        );
+        let pass = run_pass(robot, map.as_map(), samples, settings);
+        rejected += pass.rejected;
+        let leak = pass.rejected > 0;
+        let again = pass.witness.is_none() && (leak || cusp_says == Some(true));
+        if !again || refinements >= settings.refine {
+            break (map, pass);
+        }
+        refinements += 1;
+        let res: Vec<usize> = aspects_settings.resolution.iter().map(|r| (r * 2).min(4096)).collect();
+        if leak && !aspects_settings.certified {
+            aspects_settings.certified = true;
+            notes.push(format!("pass {refinements}: leak, certified map"));
+        } else if leak {
+            aspects_settings.resolution = res;
+            notes.push(format!(
+                "pass {refinements}: leak, certified map at {:?}",
+                aspects_settings.resolution
+            ));
+        } else {
+            aspects_settings.resolution = res;
+            poses *= 2;
+            cusp_samples *= 2;
+            notes.push(format!(
+                "pass {refinements}: no witness, {:?} cells and {poses} poses",
+                aspects_settings.resolution
+            ));
+        }
+    };
+    let Pass { outcomes, witness, notes: pass_notes, .. } = pass;
+    notes.extend(pass_notes);
+    let comps = map.components();
+    let components_pos = comps.iter().filter(|c| c.sign > 0).count();
+    let components_neg = comps.iter().filter(|c| c.sign < 0).count();
+    let mut hist = vec![0usize; 17];
+    let mut with_change = 0;
+    let mut max_share = 0;
+    let mut max_iks = 0;
+    for o in &outcomes {
+        let d = o.distinct.min(16);
+        hist[d] += 1;
+        max_iks = max_iks.max(o.distinct);
+        max_share = max_share.max(o.max_share);
+        if o.pair.is_some() {
+            with_change += 1;
+        }
+    }
+    while hist.len() > 1 && *hist.last().unwrap() == 0 {
+        hist.pop();
+    }
     let cuspidal = witness.is_some();
+    if cuspidal && cusp.as_ref().is_some_and(|c| !c.cuspidal) {
+        let finer =
+            CuspSettings { grid: settings.cusps.grid * 2, exhaustive: true, ..settings.cusps.clone() };
+        if let Some(c) = find_cusps(robot, &finer) {
+            if c.cuspidal {
+                notes.push(format!("cusp search repeated on a {}^2 grid", finer.grid));
+            }
+            cusp = Some(c);
+        }
+    }
     let disagreement = cusp.as_ref().filter(|c| c.genericity.is_generic()).map(|c| c.cuspidal != cuspidal);
     let poses = outcomes.len();
     Ok(ScanReport {
         robot: robot.name.clone(),
-        domain,
+        domain: map.domain(),
         eps: settings.aspects.eps,
         mode: map.evidence(),
         cuspidal,
@@ -357,6 +469,9 @@ pub fn scan_robot(robot: &Robot, settings: &ScanSettings) -> Result<ScanReport, 
         iks_histogram: hist,
         cusp,
         disagreement,
+        refinements,
+        resolution: map.stats().resolution,
+        rejected_candidates: rejected,
         seconds: t0.elapsed().as_secs_f64(),
         notes,
     })
@@ -365,6 +480,7 @@ pub fn scan_robot(robot: &Robot, settings: &ScanSettings) -> Result<ScanReport, 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::kinematics::scaled_det;
     use crate::robot::bundled;
 
     fn settings(domain: Domain, poses: usize) -> ScanSettings {
