@@ -6,3 +6,4 @@ mod dynamics;
 mod ik;
 mod ocp;
 mod robot;
+mod scan;

@@ -49,6 +49,8 @@ enum Command {
     Sweep(scancmd::SweepArgs),
     /// Merge sweep shard CSVs, checking completeness and duplicates.
     Merge(scancmd::MergeArgs),
+    /// Classification map (PNG) of a sweep CSV over two parameters.
+    PlotSweep(scancmd::PlotSweepArgs),
     /// Run an experiment file: every job, results under results/<name>/ (exit 1 if any failed).
     Run(runcmd::RunArgs),
 }
@@ -67,6 +69,7 @@ pub fn run() -> Result<ExitCode> {
         Command::Scan(a) => scancmd::scan(a),
         Command::Sweep(a) => scancmd::sweep_cmd(a),
         Command::Merge(a) => scancmd::merge_cmd(a),
+        Command::PlotSweep(a) => scancmd::plot_sweep_cmd(a),
         Command::Run(a) => runcmd::run(a),
     }
 }

@@ -84,9 +84,52 @@ pub struct ScanArgs {
     /// Machine-readable output.
     #[arg(long)]
     pub json: bool,
-    /// Write summary.json into this directory.
+    /// Write summary.json (and, for 3R robots, workspace.png) into this directory.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Workspace-section PNG (3R robots): regions coloured by IKS count, darker where two or
+    /// more IKS share an aspect of the scan's final map; the witness pose marked.
+    #[arg(long)]
+    pub png: Option<PathBuf>,
+}
+
+/// Draw the scan's workspace section (3R): the map is rebuilt with the settings of the pass
+/// the verdict came from.
+fn scan_png(robot: &Robot, s: &ScanSettings, rep: &ScanReport, png: &Path) -> Result<()> {
+    use cuspidal::aspects::{grid::GridMap, workspace, AspectMap, Evidence};
+    use cuspidal::plot::figures::{self, Marker, WorkspaceFigure};
+    let mut a = s.aspects.clone();
+    a.resolution = rep.resolution.clone();
+    a.certified = rep.mode == Evidence::Certified;
+    let map = GridMap::build(robot, &a)?;
+    let mut sec = workspace::workspace_section(robot, Some(&map), rep.resolution[0].min(512), 500)?;
+    workspace::count_by_ik(&mut sec, robot, Some(&map))?;
+    let markers = rep
+        .witness
+        .iter()
+        .map(|w| {
+            let (x, y) = sec.project(&nalgebra::Vector3::new(w.position[0], w.position[1], w.position[2]));
+            Marker { x, y, label: "witness".into(), filled: true }
+        })
+        .collect();
+    let note = vec![
+        format!("robot {}", robot.name),
+        format!("{} map, {:?} cells, eps = {:e}", rep.mode, rep.resolution, rep.eps),
+        format!(
+            "{} + {} aspects",
+            map.components().iter().filter(|c| c.sign > 0).count(),
+            map.components().iter().filter(|c| c.sign < 0).count()
+        ),
+        format!("verdict: {}", if rep.cuspidal { "cuspidal" } else { "no nonsingular change" }),
+    ];
+    let fig = WorkspaceFigure {
+        title: format!("Scan of {}: IKS per aspect", robot.name),
+        section: &sec,
+        markers,
+        note,
+    };
+    figures::workspace(png, &fig)?;
+    Ok(())
 }
 
 fn print_report(r: &ScanReport) {
@@ -164,6 +207,13 @@ pub fn scan(a: ScanArgs) -> Result<ExitCode> {
             "report": rep,
         });
         write_json_atomic(&dir.join("summary.json"), &summary)?;
+        if robot.dof() == 3 && a.png.is_none() {
+            scan_png(&robot, &s, &rep, &dir.join("workspace.png"))?;
+        }
+    }
+    if let Some(png) = &a.png {
+        anyhow::ensure!(robot.dof() == 3, "--png: the workspace section needs a 3R robot");
+        scan_png(&robot, &s, &rep, png)?;
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -224,6 +274,10 @@ pub struct SweepArgs {
     /// Keep the rows already in the output and compute only the missing ones.
     #[arg(long)]
     pub resume: bool,
+    /// Also draw the classification map (PNG) over the last two swept parameters (whole
+    /// sweeps only; for shards, merge first and use `plot-sweep`).
+    #[arg(long)]
+    pub png: Option<PathBuf>,
     #[command(flatten)]
     pub opts: ScanOpts,
 }
@@ -287,6 +341,62 @@ pub fn sweep_cmd(a: SweepArgs) -> Result<ExitCode> {
         t0.elapsed().as_secs_f64(),
         out.display()
     );
+    if let Some(png) = &a.png {
+        anyhow::ensure!(shard == Shard::ALL, "--png needs the whole sweep (merge shards, then plot-sweep)");
+        let table = sweep::read_table(&out)?;
+        let varying: Vec<&String> = fam
+            .params
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| fam.members.iter().any(|m| m[*k] != fam.members[0][*k]))
+            .map(|(_, p)| p)
+            .collect();
+        anyhow::ensure!(
+            varying.len() == 2,
+            "--png needs exactly two varying parameters, the family has {}",
+            varying.len()
+        );
+        let (drawn, agree) =
+            cuspidal::plot::sweep::classification_map(png, &table, varying[0], varying[1], &[], &fam.name)?;
+        eprintln!("classification map of {drawn} robots ({agree} agree) in {}", png.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+#[derive(Args, Debug)]
+pub struct PlotSweepArgs {
+    /// Sweep CSV (from `sweep` or `merge`).
+    pub csv: PathBuf,
+    /// Parameter on the horizontal axis (a column name, e.g. `a2`).
+    #[arg(long)]
+    pub x: String,
+    /// Parameter on the vertical axis (e.g. `a3`).
+    #[arg(long)]
+    pub y: String,
+    /// Keep only rows with these values of the other parameters, e.g. `--where d2=1.0`
+    /// (repeatable).
+    #[arg(long = "where", value_name = "PARAM=VALUE")]
+    pub filter: Vec<String>,
+    /// Output PNG.
+    #[arg(long)]
+    pub png: PathBuf,
+    /// Title (default: the family name).
+    #[arg(long)]
+    pub title: Option<String>,
+}
+
+pub fn plot_sweep_cmd(a: PlotSweepArgs) -> Result<ExitCode> {
+    let table = sweep::read_table(&a.csv)?;
+    let mut filter = Vec::new();
+    for f in &a.filter {
+        let (k, v) = f.split_once('=').with_context(|| format!("--where `{f}`: expected PARAM=VALUE"))?;
+        let v: f64 = v.trim().parse().with_context(|| format!("--where `{f}`: `{v}` is not a number"))?;
+        filter.push((k.trim().to_string(), v));
+    }
+    let title = a.title.clone().unwrap_or_else(|| table.family.clone());
+    let (drawn, agree) =
+        cuspidal::plot::sweep::classification_map(&a.png, &table, &a.x, &a.y, &filter, &title)?;
+    eprintln!("classification map of {drawn} robots ({agree} agree) in {}", a.png.display());
     Ok(ExitCode::SUCCESS)
 }
 

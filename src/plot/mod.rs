@@ -7,10 +7,13 @@
 //!
 //! - [`figures::aspect_map`]: joint-space aspect map (paper Figs. 1a, 3a): components coloured,
 //!   singular curves, IKS and paths.
+//! - [`sweep::classification_map`]: a sweep over two parameters, one cell per robot coloured by
+//!   its verdicts.
 //! - [`figures::workspace`]: `(rho, z)` workspace section (paper Figs. 1b, 3b): regions coloured
 //!   by their number of IKS, critical-value curves.
 
 pub mod figures;
+pub mod sweep;
 pub mod trajectory;
 
 use plotters::coord::Shift;

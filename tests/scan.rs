@@ -1,0 +1,413 @@
+//! End-to-end tests of scans and sweeps (issue 6): map verdict against the cusp verdict over
+//! orthogonal 3R families, 6R scans inside the joint limits, sharded and resumed sweeps through
+//! the CLI, malformed family and experiment files.
+
+use super::common::{data_path, run_cli, temp_dir};
+use cuspidal::aspects::Domain;
+use cuspidal::robot::{self, Robot};
+use cuspidal::scan::cusps::{find_cusps, CuspSettings};
+use cuspidal::scan::family::Family;
+use cuspidal::scan::robot_scan::{scan_robot, ScanSettings};
+use cuspidal::scan::sweep::read_table;
+use rayon::prelude::*;
+use std::path::Path;
+
+/// Scan settings of the family tests: torus, small eps, a coarse grid and few poses (the
+/// refinement passes take over where the first pass is inconclusive).
+fn torus_settings(eps: f64, poses: usize, res: usize) -> ScanSettings {
+    let mut s = ScanSettings { poses, ..ScanSettings::default() };
+    s.aspects.domain = Domain::Torus;
+    s.aspects.eps = eps;
+    s.aspects.resolution = vec![res];
+    s
+}
+
+/// An orthogonal 3R family in Khalil's notation: d2 = 1, r3 = 0, alpha = (-90, 90) deg, the
+/// given r2 values and a `n3 x n4` grid over (d3, d4). In the base file's standard DH
+/// a1 = d2, d2 = r2, a2 = d3, a3 = d4.
+fn orth_family(r2: &[f64], d3: (f64, f64, usize), d4: (f64, f64, usize)) -> Family {
+    let mut text = String::from("name = \"orth3r_test\"\nbase = \"orth3r\"\n");
+    for r in r2 {
+        for i in 0..d3.2 {
+            for j in 0..d4.2 {
+                let x = d3.0 + (d3.1 - d3.0) * i as f64 / (d3.2 - 1) as f64;
+                let y = d4.0 + (d4.1 - d4.0) * j as f64 / (d4.2 - 1) as f64;
+                text.push_str(&format!("[[robots]]\na1 = 1.0\nd2 = {r}\na2 = {x}\na3 = {y}\n"));
+            }
+        }
+    }
+    Family::parse(&text, "orth3r_test.toml", Path::new(".")).unwrap()
+}
+
+/// One orthogonal 3R robot (Khalil d2 = 1, r3 = 0) with the given r2, d3, d4.
+fn orth_robot(r2: f64, d3: f64, d4: f64) -> Robot {
+    let text =
+        format!("name = \"one\"\nbase = \"orth3r\"\n[[robots]]\na1 = 1.0\nd2 = {r2}\na2 = {d3}\na3 = {d4}\n");
+    Family::parse(&text, "one.toml", Path::new(".")).unwrap().robot(0).unwrap()
+}
+
+/// The cusp verdict of one robot (default search).
+fn cusp_verdict(r: &Robot) -> bool {
+    find_cusps(r, &CuspSettings::default()).unwrap().cuspidal
+}
+
+/// Relative distance of every robot of a `n3 x n4` (d3, d4) slice to the boundary of the cusp
+/// verdict.
+///
+/// Definition: along every grid line (fixed d3, or fixed d4), each pair of neighbouring robots
+/// whose cusp verdicts differ brackets a boundary point; it is located by `bisections`
+/// bisection steps of the cusp verdict on that segment (its midpoint after the last step). The
+/// distance of a robot is the smallest |difference in the varying parameter| to a boundary
+/// point on its own row or column, divided by that parameter's swept range. Robots with no
+/// verdict change on their row and column get `f64::INFINITY`.
+fn boundary_distance(
+    r2: f64,
+    d3: (f64, f64, usize),
+    d4: (f64, f64, usize),
+    verdict: &[bool],
+    bisections: usize,
+) -> Vec<f64> {
+    let x = |i: usize| d3.0 + (d3.1 - d3.0) * i as f64 / (d3.2 - 1) as f64;
+    let y = |j: usize| d4.0 + (d4.1 - d4.0) * j as f64 / (d4.2 - 1) as f64;
+    let at = |i: usize, j: usize| verdict[i * d4.2 + j];
+    // Segments: (fixed index, axis, lower index) with axis 0 = varying d3, 1 = varying d4.
+    let mut segs = Vec::new();
+    for i in 0..d3.2 {
+        for j in 0..d4.2 {
+            if i + 1 < d3.2 && at(i, j) != at(i + 1, j) {
+                segs.push((i, j, 0usize));
+            }
+            if j + 1 < d4.2 && at(i, j) != at(i, j + 1) {
+                segs.push((i, j, 1usize));
+            }
+        }
+    }
+    let points: Vec<(usize, usize, usize, f64)> = segs
+        .par_iter()
+        .map(|&(i, j, axis)| {
+            let (mut lo, mut hi) = if axis == 0 { (x(i), x(i + 1)) } else { (y(j), y(j + 1)) };
+            let v_lo = at(i, j);
+            for _ in 0..bisections {
+                let mid = 0.5 * (lo + hi);
+                let r = if axis == 0 { orth_robot(r2, mid, y(j)) } else { orth_robot(r2, x(i), mid) };
+                if cusp_verdict(&r) == v_lo {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            (i, j, axis, 0.5 * (lo + hi))
+        })
+        .collect();
+    let (range3, range4) = (d3.1 - d3.0, d4.1 - d4.0);
+    let mut dist = vec![f64::INFINITY; d3.2 * d4.2];
+    for i in 0..d3.2 {
+        for j in 0..d4.2 {
+            let d = &mut dist[i * d4.2 + j];
+            for &(pi, pj, axis, b) in &points {
+                if axis == 0 && pj == j {
+                    *d = d.min((x(i) - b).abs() / range3);
+                }
+                if axis == 1 && pi == i {
+                    *d = d.min((y(j) - b).abs() / range4);
+                }
+            }
+        }
+    }
+    dist
+}
+
+/// Runs the agreement check over `r2 x d3 x d4` and returns (agree, total).
+fn agreement(r2s: &[f64], d3: (f64, f64, usize), d4: (f64, f64, usize), s: &ScanSettings) -> (usize, usize) {
+    let fam = orth_family(r2s, d3, d4);
+    let reports: Vec<_> = (0..fam.len())
+        .into_par_iter()
+        .map(|i| {
+            let r = fam.robot(i).unwrap();
+            scan_robot(&r, s).unwrap()
+        })
+        .collect();
+    let per_slice = d3.2 * d4.2;
+    let mut agree = 0;
+    let mut far_failures = Vec::new();
+    for (k, &r2) in r2s.iter().enumerate() {
+        let reps = &reports[k * per_slice..(k + 1) * per_slice];
+        let cusp: Vec<bool> = reps.iter().map(|r| r.cusp.as_ref().unwrap().cuspidal).collect();
+        let dist = boundary_distance(r2, d3, d4, &cusp, 5);
+        for (m, rep) in reps.iter().enumerate() {
+            let c = rep.cusp.as_ref().unwrap();
+            assert!(c.genericity.is_generic(), "robot {:?}: {:?}", fam.members[k * per_slice + m], c);
+            if rep.cuspidal == c.cuspidal {
+                agree += 1;
+            } else {
+                let p = &fam.members[k * per_slice + m];
+                eprintln!(
+                    "disagreement: r2 {r2} d3 {:.4} d4 {:.4}: map {} cusps {} ({} cusp points), boundary distance {:.4}, {} refinement(s), notes {:?}",
+                    p[2], p[3], rep.cuspidal, c.cuspidal, c.cusps.len(), dist[m], rep.refinements, rep.notes
+                );
+                if dist[m] > 0.02 {
+                    far_failures.push((r2, p[2], p[3], dist[m]));
+                }
+            }
+        }
+    }
+    eprintln!("agreement {agree}/{} robots", reports.len());
+    assert!(far_failures.is_empty(), "disagreements farther than 2 % from a boundary: {far_failures:?}");
+    (agree, reports.len())
+}
+
+/// Orthogonal 3R robots (d2 = 1, r3 = 0) across the (d3, d4) plane at three r2, on the torus
+/// with eps = 1e-4: the map verdict agrees with the cusp verdict on >= 99 % of the robots and
+/// on every robot farther than 2 % (of the swept range) from a boundary of the cusp verdict.
+/// The d3 grid is offset from the d4 grid so that no robot has d3 = d4 exactly (r3 = 0,
+/// d3 = d4 puts the tool point on axis 2: a non-generic robot with a degenerate singular curve).
+#[test]
+fn orth3r_map_verdict_agrees_with_cusp_verdict() {
+    let (agree, total) =
+        agreement(&[0.5, 1.0, 2.0], (0.15, 3.95, 8), (0.1, 4.0, 8), &torus_settings(1e-4, 150, 160));
+    assert!(agree as f64 >= 0.99 * total as f64, "agreement {agree}/{total} < 99 %");
+}
+
+/// The same over a finer grid and five r2 values (500 robots).
+#[test]
+#[ignore = "heavy: ~500 scans; run with --ignored"]
+fn orth3r_map_verdict_agrees_with_cusp_verdict_fine() {
+    let (agree, total) = agreement(
+        &[0.25, 0.5, 1.0, 1.5, 2.0],
+        (0.12, 3.97, 10),
+        (0.1, 4.0, 10),
+        &torus_settings(1e-4, 300, 192),
+    );
+    assert!(agree as f64 >= 0.99 * total as f64, "agreement {agree}/{total} < 99 %");
+}
+
+/// The paper's orthogonal robot is cuspidal (verified witness, 4 cusps); a PUMA-like arm and an
+/// elbow arm are not (their axes 2 and 3 are parallel: the cusp criterion is reported as not
+/// applicable, and the map finds no nonsingular change).
+#[test]
+fn paper_robot_cuspidal_puma_and_elbow_not() {
+    let s = torus_settings(1e-4, 300, 192);
+    let orth = scan_robot(&robot::bundled("orth3r").unwrap(), &s).unwrap();
+    assert!(orth.cuspidal && orth.witness.is_some(), "{:?}", orth.notes);
+    assert_eq!(orth.cusp.as_ref().unwrap().cusps.len(), 4);
+    assert_eq!(orth.disagreement, Some(false));
+    for f in ["puma3r.toml", "elbow3r.toml"] {
+        let r = robot::load(&data_path(f)).unwrap();
+        let rep = scan_robot(&r, &s).unwrap();
+        assert!(!rep.cuspidal, "{f}: {:?}", rep.witness);
+        assert_eq!(rep.max_iks_per_aspect, 1, "{f}");
+        assert_eq!(rep.max_iks, 4, "{f}: 4 IKS somewhere in the workspace");
+        let c = rep.cusp.as_ref().unwrap();
+        assert!(!c.genericity.is_generic() && rep.disagreement.is_none(), "{f}: {c:?}");
+    }
+}
+
+/// 6R robots inside their joint limits (eps 1e-3): UR10 and Jaco j2s6 are not cuspidal, the
+/// CRX-10iA/L and Jaco j2n6 are (verified witness: two IKS of one pose joined by a densely
+/// re-checked path). Small maps and few poses keep it fast.
+#[test]
+fn six_r_scans_inside_limits() {
+    let mut s = ScanSettings { poses: 40, ..ScanSettings::default() };
+    s.aspects.resolution = vec![16];
+    for (name, cuspidal) in [("ur10", false), ("jaco2s6", false), ("crx10ial", true), ("jaco2n6", true)] {
+        let r = robot::bundled(name).unwrap();
+        let rep = scan_robot(&r, &s).unwrap();
+        assert_eq!(rep.cuspidal, cuspidal, "{name}: {:?}", rep.notes);
+        if let Some(w) = &rep.witness {
+            assert!(w.min_mu >= rep.eps, "{name}: witness path min mu {}", w.min_mu);
+            let ta = cuspidal::kinematics::fk(&r, &w.q_a);
+            let tb = cuspidal::kinematics::fk(&r, &w.q_b);
+            let (dp, da) = ta.distance(&tb);
+            assert!(dp < 1e-6 && da < 1e-6, "{name}: the two IKS reach different poses");
+            assert!(r.within_limits(&w.q_a) && r.within_limits(&w.q_b), "{name}");
+            for q in &w.path {
+                assert!(r.within_limits(q), "{name}: the witness path leaves the limits");
+            }
+        } else {
+            assert_eq!(rep.max_iks_per_aspect, 1, "{name}");
+        }
+    }
+}
+
+/// The same with the default 6R settings (24 cells per relevant joint, 2000 poses).
+#[test]
+#[ignore = "heavy: full 6R scans"]
+fn six_r_scans_inside_limits_default_settings() {
+    let s = ScanSettings {
+        aspects: cuspidal::aspects::AspectSettings { resolution: vec![24], ..Default::default() },
+        ..Default::default()
+    };
+    for (name, cuspidal) in [("ur10", false), ("jaco2s6", false), ("crx10ial", true), ("jaco2n6", true)] {
+        let rep = scan_robot(&robot::bundled(name).unwrap(), &s).unwrap();
+        assert_eq!(rep.cuspidal, cuspidal, "{name}: {:?}", rep.notes);
+    }
+}
+
+/// A small family file for the CLI tests (12 robots around the cuspidal/non-cuspidal boundary).
+fn write_family(dir: &Path, steps: usize) -> std::path::PathBuf {
+    let p = dir.join("fam.toml");
+    std::fs::write(
+        &p,
+        format!(
+            "name = \"fam\"\nbase = \"orth3r\"\n[[grid]]\nparam = \"a1\"\nfrom = 1.0\nto = 1.0\nsteps = 1\n\
+             [[grid]]\nparam = \"d2\"\nfrom = 1.0\nto = 1.0\nsteps = 1\n\
+             [[grid]]\nparam = \"a2\"\nfrom = 0.4\nto = 1.6\nsteps = {steps}\n\
+             [[grid]]\nparam = \"a3\"\nfrom = 0.5\nto = 3.5\nsteps = 4\n"
+        ),
+    )
+    .unwrap();
+    p
+}
+
+/// Rows of a sweep CSV without the wall-time column (which differs between runs).
+fn rows_without_time(p: &Path) -> std::collections::BTreeMap<usize, Vec<String>> {
+    let t = read_table(p).unwrap();
+    let k = t.header.iter().position(|h| h == "seconds").unwrap();
+    t.rows
+        .into_iter()
+        .map(|(i, mut v)| {
+            v.remove(k);
+            (i, v)
+        })
+        .collect()
+}
+
+const SWEEP_FLAGS: &[&str] = &["--domain", "torus", "--eps", "1e-4", "--poses", "60", "--resolution", "96"];
+
+/// `sweep --shard i/3` three times, `merge`: equals the unsharded sweep row for row.
+#[test]
+fn sharded_sweep_merged_equals_unsharded() {
+    let dir = temp_dir("scan-shards");
+    let fam = write_family(&dir, 3);
+    let full = dir.join("full.csv");
+    let (c, _, e) =
+        run_cli(&[&["sweep", fam.to_str().unwrap(), "--out", full.to_str().unwrap()], SWEEP_FLAGS].concat());
+    assert_eq!(c, 0, "{e}");
+    let mut parts = Vec::new();
+    for i in 0..3 {
+        let p = dir.join(format!("part{i}.csv"));
+        let shard = format!("{i}/3");
+        let (c, _, e) = run_cli(
+            &[
+                &["sweep", fam.to_str().unwrap(), "--shard", &shard, "--out", p.to_str().unwrap()],
+                SWEEP_FLAGS,
+            ]
+            .concat(),
+        );
+        assert_eq!(c, 0, "{e}");
+        assert_eq!(read_table(&p).unwrap().rows.len(), 4, "shard {i} holds every third robot");
+        parts.push(p.to_str().unwrap().to_string());
+    }
+    let merged = dir.join("merged.csv");
+    let mut args = vec!["merge"];
+    args.extend(parts.iter().map(|s| s.as_str()));
+    args.extend(["--out", merged.to_str().unwrap()]);
+    let (c, _, e) = run_cli(&args);
+    assert_eq!(c, 0, "{e}");
+    let m = rows_without_time(&merged);
+    assert_eq!(m.len(), 12);
+    assert_eq!(m, rows_without_time(&full));
+    // Merging an incomplete set fails and names the missing members.
+    let (c, _, e) = run_cli(&["merge", &parts[0], &parts[1], "--out", dir.join("bad.csv").to_str().unwrap()]);
+    assert_eq!(c, 2);
+    assert!(e.contains("incomplete"), "{e}");
+}
+
+/// A sweep whose CLI process is killed (SIGKILL) mid-run, then resumed with `--resume`,
+/// equals an uninterrupted sweep, and the resumed run computes only the missing robots.
+#[test]
+fn killed_and_resumed_sweep_equals_uninterrupted() {
+    let dir = temp_dir("scan-kill");
+    let fam = write_family(&dir, 6); // 24 robots
+    let full = dir.join("full.csv");
+    let (c, _, e) =
+        run_cli(&[&["sweep", fam.to_str().unwrap(), "--out", full.to_str().unwrap()], SWEEP_FLAGS].concat());
+    assert_eq!(c, 0, "{e}");
+    let part = dir.join("part.csv");
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_cuspidal"))
+        .args([&["sweep", fam.to_str().unwrap(), "--out", part.to_str().unwrap()], SWEEP_FLAGS].concat())
+        .env("RAYON_NUM_THREADS", "1")
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Wait for a few rows, then kill.
+    let t0 = std::time::Instant::now();
+    loop {
+        let rows = std::fs::read_to_string(&part).map(|t| t.lines().count().saturating_sub(2)).unwrap_or(0);
+        if rows >= 3 {
+            break;
+        }
+        assert!(child.try_wait().unwrap().is_none(), "the sweep finished before it could be killed");
+        assert!(t0.elapsed().as_secs() < 120, "no rows after 120 s");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    child.kill().unwrap();
+    assert!(!child.wait().unwrap().success(), "the child was killed");
+    let done = read_table(&part).unwrap().rows.len();
+    assert!(done >= 3 && done < 24, "{done} rows after the kill");
+    let (c, _, e) = run_cli(
+        &[&["sweep", fam.to_str().unwrap(), "--out", part.to_str().unwrap(), "--resume"], SWEEP_FLAGS]
+            .concat(),
+    );
+    assert_eq!(c, 0, "{e}");
+    assert!(e.contains(&format!("{} robots computed", 24 - done)), "{e}");
+    assert_eq!(rows_without_time(&part), rows_without_time(&full));
+}
+
+/// Malformed family and experiment files fail (exit 2) with an error naming the field, and
+/// nothing is written under results/.
+#[test]
+fn malformed_family_and_experiment_files_write_nothing() {
+    let dir = temp_dir("scan-malformed");
+    let fam_cases = [
+        (
+            "name = \"t\"\nbase = \"orth3r\"\n[[grid]]\nparam = \"b2\"\nfrom = 0.0\nto = 1.0\nsteps = 2\n",
+            "grid[0].param",
+        ),
+        (
+            "name = \"t\"\nbase = \"orth3r\"\n[[grid]]\nparam = \"a2\"\nfrom = 0.0\nto = 1.0\nsteps = 0\n",
+            "grid[0].steps",
+        ),
+        ("name = \"t\"\nbase = \"orth3r\"\n[[grid]]\nparam = \"a2\"\nfrom = 0.0\nto = 1.0\n", "steps"),
+        (
+            "name = \"t\"\nbase = \"orth3r\"\n[[grid]]\nparam = \"a2\"\nform = 0.0\nto = 1.0\nsteps = 2\n",
+            "form",
+        ),
+        ("name = \"t\"\nbase = \"nope.toml\"\n[[robots]]\na2 = 1.0\n", "base"),
+        ("base = \"orth3r\"\n[[robots]]\na2 = 1.0\n", "name"),
+        ("name = \"t\"\nbase = \"orth3r\"\n[[robots]]\na2 = 1.0\n[[robots]]\na3 = 1.0\n", "robots[1]"),
+    ];
+    for (k, (text, field)) in fam_cases.iter().enumerate() {
+        let f = dir.join(format!("fam{k}.toml"));
+        std::fs::write(&f, text).unwrap();
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_cuspidal"))
+            .current_dir(&dir)
+            .args(["sweep", f.to_str().unwrap()])
+            .output()
+            .unwrap();
+        let e = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "family case {k}: {e}");
+        assert!(e.contains(field), "family case {k}: `{e}` does not name `{field}`");
+        assert!(!dir.join("results").exists(), "family case {k} wrote results/");
+    }
+    let exp_cases = [
+        ("name = \"t\"\n", "jobs"),
+        ("name = \"t\"\n[[jobs]]\nname = \"a\"\ncommand = \"scan orth3r --poses many\"\n", "jobs[0].command"),
+        ("name = \"t\"\n[[jobs]]\nname = \"a\"\ncommand = \"fk orth3r --q 0,0,0\"\n[[jobs]]\nname = \"b\"\ncommand = \"sweep\"\n", "jobs[1].command"),
+        ("name = \"t\"\n[[jobs]]\nname = \"a\"\ncommand = \"fk orth3r --q 0,0,0\"\ncolour = 1\n", "colour"),
+        ("name = \"t\"\n[[jobs]]\nname = \"a\"\ncommand = \"fk {nope}\"\n", "jobs[0].command"),
+    ];
+    for (k, (text, field)) in exp_cases.iter().enumerate() {
+        let f = dir.join(format!("exp{k}.toml"));
+        std::fs::write(&f, text).unwrap();
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_cuspidal"))
+            .current_dir(&dir)
+            .args(["run", f.to_str().unwrap()])
+            .output()
+            .unwrap();
+        let e = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "experiment case {k}: {e}");
+        assert!(e.contains(field), "experiment case {k}: `{e}` does not name `{field}`");
+        assert!(!dir.join("results").exists(), "experiment case {k} wrote results/");
+    }
+}
