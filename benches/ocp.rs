@@ -1,9 +1,10 @@
 //! Solve time and SQP iterations of the time-optimal OCP: the 3R pairs at N = 50 and N = 100
 //! and a CRX-10iA/L pair at N = 50 (straight-line seed, default settings otherwise).
 //!
-//! Run: `cargo bench --bench ocp`. Each case also prints `T`, the QP count and the status once.
-//! Issue target (later step): at least twice as fast as CasADi + Ipopt on the same
-//! transcription and machine.
+//! Run: `cargo bench --bench ocp`. Each case also prints `T`, the SQP iterations (QP solves),
+//! the interior-point iterations of all QPs (a load-independent cost measure), the status and
+//! the verification once. The CasADi + Ipopt reference on the same instances:
+//! `cuspidal plan pair ... --export F.json` then `experiments/casadi_reference.py F.json`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use cuspidal::ocp::{solve_pair, Connection, OcpSettings};
@@ -28,12 +29,14 @@ fn bench(c: &mut Criterion) {
         let s = OcpSettings { nodes: n, ..OcpSettings::default() };
         let res = solve_pair(&r, &q0, &qt, Connection::Straight, &s).unwrap();
         eprintln!(
-            "{name} N={n}: status {} T {:.6} s, {} QPs ({} accepted), {:.1} ms",
+            "{name} N={n}: status {} T {:.6} s, {} SQP iterations (QPs, {} accepted), {} IPM iterations, {:.1} ms, verification {}",
             res.status.as_str(),
             res.t.unwrap_or(f64::NAN),
             res.iterations,
             res.accepted_steps,
-            res.solve_ms
+            res.ipm_iterations,
+            res.solve_ms,
+            res.verification.as_ref().map(|v| v.passed).unwrap_or(false)
         );
         g.bench_function(format!("{name}/N{n}"), |bch| {
             bch.iter(|| solve_pair(&r, &q0, &qt, Connection::Straight, &s).unwrap())

@@ -97,6 +97,10 @@ pub struct OcpSettings {
     pub qp_max_iter: u32,
     /// Tolerance of each clarabel QP (its duality-gap and feasibility tolerances). Default 1e-8.
     pub qp_tol: f64,
+    /// Loosen the QP tolerance while far from convergence: `1e-2` times the larger of the last
+    /// predicted relative merit decrease and the violation, within `[qp_tol, 1e-5]`, never
+    /// increasing. Default false.
+    pub qp_tol_adaptive: bool,
     /// Maximum iterative-refinement steps of clarabel's KKT solves. Default 2 (clarabel's 10
     /// spends a third of the QP time refining without changing the SQP iterates measurably).
     pub qp_refine_max_iter: u32,
@@ -150,6 +154,7 @@ impl Default for OcpSettings {
             second_order_correction: true,
             qp_max_iter: 200,
             qp_tol: 1e-8,
+            qp_tol_adaptive: false,
             qp_refine_max_iter: 2,
             nonmonotone: 5,
             verbose: false,

@@ -371,6 +371,8 @@ pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
     let mut rho = s.rho_init;
     let mut delta = s.tr_init;
     let mut solver: Option<DefaultSolver<f64>> = None;
+    // QP tolerance of the next solve: loose while the SQP is far from convergence
+    let qp_tol = std::cell::Cell::new(if s.qp_tol_adaptive { s.qp_tol.max(1e-5) } else { s.qp_tol });
     let mut reused = true;
     let mut iterations = 0usize;
     let mut accepted = 0usize;
@@ -407,6 +409,15 @@ pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
             }
         }
         let sv = solver.as_mut().unwrap();
+        if s.qp_tol_adaptive && sv.settings().tol_gap_abs != qp_tol.get() {
+            let mut st = sv.settings().clone();
+            st.tol_gap_abs = qp_tol.get();
+            st.tol_gap_rel = qp_tol.get();
+            st.tol_feas = qp_tol.get();
+            if sv.update_settings(st).is_err() {
+                *reused = false;
+            }
+        }
         sv.solve();
         *qp_ms += t.elapsed().as_secs_f64() * 1e3;
         let sol = &sv.solution;
@@ -485,6 +496,11 @@ pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
         let pred = rho * viol_sum - so.obj;
         let lin: f64 = so.x[nv..].iter().map(|v| v.max(0.0)).sum();
         let tr_active = dnorm >= 0.999 * delta;
+        if s.qp_tol_adaptive {
+            // 1e-2 of the larger of the predicted relative decrease and the violation
+            let want = 1e-2 * (pred.abs() / e.f.abs().max(1.0)).max(vmax);
+            qp_tol.set(want.clamp(s.qp_tol, 1e-5).min(qp_tol.get().max(s.qp_tol)));
+        }
         if s.verbose {
             eprintln!(
                 "sqp {iterations:4} f {:.6} viol {vmax:.2e} rho {rho:.1e} delta {delta:.2e} |d| {dnorm:.2e} pred {pred:.2e} lin {lin:.2e}",
