@@ -225,6 +225,7 @@ def solve(prob, ipopt_opts=None, verbose=False):
         "expand": True,
         "print_time": False,
         "ipopt.print_level": 5 if verbose else 0,
+        "ipopt.sb": "yes",
         "ipopt.tol": 1e-8,
         "ipopt.constr_viol_tol": 1e-7,
         "ipopt.max_iter": 3000,

@@ -17,7 +17,8 @@
 //! feasible (`d = 0` is), so an infeasible linearisation still yields a step.
 //!
 //! *Globalisation*: a trust region on the l1 merit `phi = f + rho * sum violation`, accepting a
-//! step when `ared / pred >= tr_eta`, with one second-order correction (constraints re-centred
+//! step when `ared / pred >= tr_eta` (nonmonotone: `ared` measured from the largest merit of the
+//! last `nonmonotone` accepted iterates), with one second-order correction (constraints re-centred
 //! at `z + d`) before a rejection. *Penalty*: when the QP cannot reduce the linearised
 //! violation to half the current violation (and to `tol_feas`), `rho` is raised tenfold (up to `rho_max`) and the
 //! QP re-solved. *Statuses*: `optimal` when the violation is below `tol_feas` and the predicted
