@@ -403,8 +403,20 @@ impl<'a> Problem<'a> {
     }
 
     /// Visit every Jacobian entry `(row, col, value)` in a fixed order that does not depend on
-    /// the values (so the sparsity pattern is fixed). Rows are nonlinear row indices.
+    /// the values (so the sparsity pattern is fixed), and fill the constraint values `c`. Rows
+    /// are nonlinear row indices. Each constraint family is one function writing its own block
+    /// of rows (in the order of [`Problem::row_family`]); a new family (e.g. collision
+    /// distances) is one more such function, its row count in [`Problem::m_nl`] and its
+    /// [`Family`] in [`Problem::row_family`] / [`Problem::row_location`].
     fn visit_jacobian(&self, z: &[f64], c: &mut [f64], mut push: impl FnMut(usize, usize, f64)) {
+        self.dynamics_rows(z, c, &mut push);
+        self.torque_rows(z, c, &mut push);
+        self.singularity_node_rows(z, c, &mut push);
+        self.singularity_interior_rows(z, c, &mut push);
+    }
+
+    /// Dynamics (shooting defects), rows `0..m_dyn`.
+    fn dynamics_rows(&self, z: &[f64], c: &mut [f64], push: &mut impl FnMut(usize, usize, f64)) {
         let n = self.n;
         let nx = self.nx();
         // --- dynamics ---
@@ -442,6 +454,11 @@ impl<'a> Problem<'a> {
                 }
             }
         }
+    }
+
+    /// Torque limits at the interior nodes, rows `m_dyn..m_dyn + m_tau`.
+    fn torque_rows(&self, z: &[f64], c: &mut [f64], push: &mut impl FnMut(usize, usize, f64)) {
+        let n = self.n;
         // --- torque ---
         let r0 = self.m_dyn();
         for k in 1..self.nint {
@@ -466,6 +483,12 @@ impl<'a> Problem<'a> {
                 }
             }
         }
+    }
+
+    /// Singularity constraint at the interior nodes, rows `m_dyn + m_tau ..` (`N - 1` rows).
+    fn singularity_node_rows(&self, z: &[f64], c: &mut [f64], push: &mut impl FnMut(usize, usize, f64)) {
+        let n = self.n;
+        let r0 = self.m_dyn();
         // --- singularity at nodes ---
         let r1 = r0 + self.m_tau();
         for k in 1..self.nint {
@@ -478,6 +501,12 @@ impl<'a> Problem<'a> {
                 push(r, b + j, self.sign * g[j]);
             }
         }
+    }
+
+    /// Singularity constraint at the `m` interior points of every interval (last `N m` rows).
+    fn singularity_interior_rows(&self, z: &[f64], c: &mut [f64], push: &mut impl FnMut(usize, usize, f64)) {
+        let n = self.n;
+        let r1 = self.m_dyn() + self.m_tau();
         // --- singularity at interior points ---
         let r2 = r1 + self.nint - 1;
         for k in 0..self.nint {
