@@ -613,14 +613,17 @@ fn quadratic_roots(qa: f64, qb: f64, qc: f64, out: &mut [f64; 2]) -> usize {
     }
 }
 
-/// Safeguarded Newton for a root of `c` in `[lo, hi]` where `f(lo)` and `f(hi)` differ in sign.
-fn bracketed_root(c: &[f64], lo: f64, hi: f64, flo: f64) -> f64 {
+/// Safeguarded Newton for a root of `c` in `[lo, hi]` where `flo = f(lo)` and `fhi = f(hi)`
+/// differ in sign, started at the secant point.
+fn bracketed_root(c: &[f64], lo: f64, hi: f64, flo: f64, fhi: f64) -> f64 {
     // Orient so that f(neg) < 0 < f(pos).
     let (mut neg, mut pos) = if flo < 0.0 { (lo, hi) } else { (hi, lo) };
-    let mut x = 0.5 * (lo + hi);
+    let sec = lo - flo * (hi - lo) / (fhi - flo);
+    let mut x = if sec > lo && sec < hi { sec } else { 0.5 * (lo + hi) };
     for _ in 0..100 {
         let (f, df) = horner(c, x);
-        if f == 0.0 {
+        // At the rounding floor of the evaluation: x is a root to working accuracy.
+        if f == 0.0 || f.abs() <= 4.0 * f64::EPSILON * term_scale(c, x) {
             return x;
         }
         if f < 0.0 {
@@ -631,8 +634,11 @@ fn bracketed_root(c: &[f64], lo: f64, hi: f64, flo: f64) -> f64 {
         let (a, b) = if neg < pos { (neg, pos) } else { (pos, neg) };
         let nx = x - f / df;
         let xn = if df != 0.0 && nx > a && nx < b { nx } else { 0.5 * (a + b) };
-        if (xn - x).abs() <= 2.0 * f64::EPSILON * x.abs().max(1e-300) || b - a <= 2.0 * f64::EPSILON * x.abs()
-        {
+        // x = tan(theta / 2) with |x| of order 1 (the largest |F| is put at infinity): an
+        // absolute tolerance of a few ulps of max(|x|, 1) is far below what the final Newton
+        // polish on the full equations corrects.
+        let tol = 4.0 * f64::EPSILON * x.abs().max(1.0);
+        if (xn - x).abs() <= tol || b - a <= tol {
             return xn;
         }
         x = xn;
@@ -687,7 +693,7 @@ fn poly_real_roots(c: &[f64], bound: f64, near: bool, out: &mut [f64; 8]) -> usi
                         n += 1;
                     }
                 } else if f_prev * f_hi < 0.0 && n < out.len() {
-                    out[n] = bracketed_root(c, lo, hi, f_prev);
+                    out[n] = bracketed_root(c, lo, hi, f_prev, f_hi);
                     n += 1;
                 }
                 if near && k < np - 1 && f_hi != 0.0 {
@@ -781,6 +787,48 @@ mod tests {
             let p = kinematics::fk(&r, &q).pos;
             let sols = solve_3r(&r, &p, &s);
             assert!(sols.q.iter().any(|x| torus_distance(x, &q) < 1e-8), "q = {q:?}, sols = {:?}", sols.q);
+        }
+    }
+
+    /// Profiling and timing loop: `ik::solve` and `solve_3r` on 1,000 seeded orth3r poses
+    /// (prints us per call, minimum over 20 rounds); run with `cargo test --release --lib
+    /// profile_3r -- --ignored --nocapture`.
+    #[test]
+    #[ignore]
+    fn profile_3r() {
+        for name in ["orth3r", "nonorth3r"] {
+            let r = bundled(name).unwrap();
+            let s = IkSettings::default();
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+            let ps: Vec<Vector3<f64>> = (0..1000)
+                .map(|_| {
+                    let q: [f64; 3] = std::array::from_fn(|_| rng.random_range(-PI..PI));
+                    kinematics::fk(&r, &q).pos
+                })
+                .collect();
+            let time = |f: &dyn Fn(&Vector3<f64>)| {
+                (0..20)
+                    .map(|_| {
+                        let t0 = std::time::Instant::now();
+                        for p in &ps {
+                            f(p);
+                        }
+                        t0.elapsed().as_secs_f64() * 1e6 / ps.len() as f64
+                    })
+                    .fold(f64::INFINITY, f64::min)
+            };
+            let t_solve = time(&|p| {
+                std::hint::black_box(crate::ik::solve(&r, &crate::ik::Target::Position(*p), &s).unwrap());
+            });
+            let t_3r = time(&|p| {
+                std::hint::black_box(solve_3r(&r, p, &s));
+            });
+            let g = ThreeR::new(&r).unwrap();
+            let t_cand = time(&|p| {
+                let mut v = Vec::with_capacity(8);
+                std::hint::black_box(g.candidates(p, &mut v));
+            });
+            println!("{name}: ik::solve {t_solve:.3} us, solve_3r {t_3r:.3} us, candidates {t_cand:.3} us");
         }
     }
 }
