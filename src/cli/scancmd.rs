@@ -91,6 +91,54 @@ pub struct ScanArgs {
     /// more IKS share an aspect of the scan's final map; the witness pose marked.
     #[arg(long)]
     pub png: Option<PathBuf>,
+    /// 6R `--png`: half-width (m) of the slice through the witness pose (or the pose at q = 0),
+    /// spanned by the world x and z axes at that pose's orientation.
+    #[arg(long, default_value_t = 0.4)]
+    pub slice_half: f64,
+    /// 6R `--png`: pixels per side of the slice (one IK per pixel).
+    #[arg(long, default_value_t = 60)]
+    pub slice_pixels: usize,
+}
+
+/// Draw a task-space slice of a 6R scan: pixels coloured by IKS count and IKS per aspect.
+fn slice_png(
+    robot: &Robot,
+    s: &ScanSettings,
+    rep: &ScanReport,
+    png: &Path,
+    half: f64,
+    n: usize,
+) -> Result<()> {
+    use cuspidal::aspects::Evidence;
+    use cuspidal::plot::slice::{task_slice, SliceFigure};
+    anyhow::ensure!(half > 0.0 && (2..=400).contains(&n), "--slice-half > 0 and --slice-pixels in 2..=400");
+    let mut a = s.aspects.clone();
+    a.resolution = rep.resolution.clone();
+    a.certified = rep.mode == Evidence::Certified;
+    let map = cuspidal::aspects::build(robot, &a)?;
+    let q0 = rep.witness.as_ref().map(|w| w.sample.clone()).unwrap_or_else(|| vec![0.0; robot.dof()]);
+    let centre = cuspidal::kinematics::fk(robot, &q0);
+    let (counts, same) = cuspidal::scan::robot_scan::task_slice(robot, map.as_map(), &centre, half, n, s);
+    let shared = same.iter().filter(|&&v| v >= 2).count();
+    let rpy = centre.rpy();
+    let fig = SliceFigure {
+        title: format!("Scan of {}: IKS per aspect, slice y = {:.3} m", robot.name, centre.pos.y),
+        x: ("x [m]", centre.pos.x - half, centre.pos.x + half),
+        y: ("z [m]", centre.pos.z - half, centre.pos.z + half),
+        n,
+        counts: &counts,
+        same_aspect: &same,
+        marker: rep.witness.as_ref().map(|_| (centre.pos.x, centre.pos.z, "witness".to_string())),
+        note: vec![
+            format!("robot {}, {} domain", robot.name, rep.domain),
+            format!("orientation rpy {:.3}, {:.3}, {:.3} rad", rpy[0], rpy[1], rpy[2]),
+            format!("{} map, {:?} cells, eps = {:e}", rep.mode, rep.resolution, rep.eps),
+            format!("{shared} of {} pixels: >= 2 IKS in one aspect", n * n),
+        ],
+    };
+    task_slice(png, &fig)?;
+    eprintln!("slice: {shared} of {} pixels have >= 2 IKS in one aspect; {}", n * n, png.display());
+    Ok(())
 }
 
 /// Draw the scan's workspace section (3R): the map is rebuilt with the settings of the pass
@@ -212,8 +260,11 @@ pub fn scan(a: ScanArgs) -> Result<ExitCode> {
         }
     }
     if let Some(png) = &a.png {
-        anyhow::ensure!(robot.dof() == 3, "--png: the workspace section needs a 3R robot");
-        scan_png(&robot, &s, &rep, png)?;
+        if robot.dof() == 3 {
+            scan_png(&robot, &s, &rep, png)?;
+        } else {
+            slice_png(&robot, &s, &rep, png, a.slice_half, a.slice_pixels)?;
+        }
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -13,6 +13,7 @@
 //!   by their number of IKS, critical-value curves.
 
 pub mod figures;
+pub mod slice;
 pub mod sweep;
 pub mod trajectory;
 

@@ -130,7 +130,7 @@ pub fn classification_map(
     let generic = pts.iter().filter(|p| !matches!(p.2, RowClass::NonGeneric(_) | RowClass::Error)).count();
     let font = |s: u32| ("sans-serif", s).into_font();
     let e = |e: &dyn std::fmt::Debug| format!("{e:?}");
-    write_png(path, 1200, 860, |root| {
+    write_png(path, 1240, 860, |root| {
         let (left, right) = root.split_horizontally(860);
         let mut chart = ChartBuilder::on(&left)
             .caption(title, font(24))
@@ -187,7 +187,7 @@ pub fn classification_map(
                 continue;
             }
             right.draw(&Rectangle::new([(10, yy), (40, yy + 18)], c.color().filled())).map_err(|x| e(&x))?;
-            right.draw(&Text::new(format!("{} ({n})", c.label()), (50, yy), font(16))).map_err(|x| e(&x))?;
+            right.draw(&Text::new(format!("{} ({n})", c.label()), (50, yy), font(14))).map_err(|x| e(&x))?;
             yy += 28;
         }
         yy += 20;

@@ -217,7 +217,19 @@ fn analyse_pose(
         Task::Position => Target::Position(t.pos),
         Task::Pose => Target::Pose(t),
     };
-    let res = ik::solve(robot, &target, &settings.ik).ok()?;
+    let (distinct, max_share, pair) = analyse_target(robot, map, &target, settings)?;
+    Some(PoseOutcome { sample, distinct, max_share, pair })
+}
+
+/// IK of one target, every IKS located in `map`: (distinct IKS, largest number of distinct IKS
+/// in one component, a pair of distinct IKS in one component if any).
+pub(crate) fn analyse_target(
+    robot: &Robot,
+    map: &dyn AspectMap,
+    target: &Target,
+    settings: &ScanSettings,
+) -> Option<(usize, usize, Option<(Vec<f64>, Vec<f64>, u32)>)> {
+    let res = ik::solve(robot, target, &settings.ik).ok()?;
     let distinct = res.solutions.len();
     let all = match map.domain() {
         Domain::Torus => res.solutions.clone(),
@@ -250,7 +262,38 @@ fn analyse_pose(
             }
         }
     }
-    Some(PoseOutcome { sample, distinct, max_share, pair })
+    Some((distinct, max_share, pair))
+}
+
+/// A planar slice of the task space for the scan picture: `n x n` positions in the plane through
+/// `centre` spanned by the world x and z axes (`half` m either side), at `centre`'s orientation
+/// for pose tasks. Returns, per pixel (row-major, row 0 at the lowest z), the number of distinct
+/// IKS and the largest number of them sharing one component of `map`.
+pub fn task_slice(
+    robot: &Robot,
+    map: &dyn AspectMap,
+    centre: &crate::math::Frame,
+    half: f64,
+    n: usize,
+    settings: &ScanSettings,
+) -> (Vec<u16>, Vec<u16>) {
+    let px: Vec<(u16, u16)> = (0..n * n)
+        .into_par_iter()
+        .map(|k| {
+            let (iy, ix) = (k / n, k % n);
+            let mut f = *centre;
+            f.pos.x += -half + 2.0 * half * (ix as f64 + 0.5) / n as f64;
+            f.pos.z += -half + 2.0 * half * (iy as f64 + 0.5) / n as f64;
+            let target = match robot.task {
+                Task::Position => Target::Position(f.pos),
+                Task::Pose => Target::Pose(f),
+            };
+            analyse_target(robot, map, &target, settings)
+                .map(|(d, m, _)| (d as u16, m as u16))
+                .unwrap_or((0, 0))
+        })
+        .collect();
+    px.into_iter().unzip()
 }
 
 /// Draw the pose-sampling configurations of one pass: `poses` configurations (the first
