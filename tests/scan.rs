@@ -120,6 +120,7 @@ fn boundary_distance(
 /// Runs the agreement check over `r2 x d3 x d4` and returns (agree, total).
 fn agreement(r2s: &[f64], d3: (f64, f64, usize), d4: (f64, f64, usize), s: &ScanSettings) -> (usize, usize) {
     let fam = orth_family(r2s, d3, d4);
+    assert_eq!(fam.params, ["a1", "a2", "a3", "d2"], "member columns");
     let reports: Vec<_> = (0..fam.len())
         .into_par_iter()
         .map(|i| {
@@ -140,13 +141,14 @@ fn agreement(r2s: &[f64], d3: (f64, f64, usize), d4: (f64, f64, usize), s: &Scan
             if rep.cuspidal == c.cuspidal {
                 agree += 1;
             } else {
+                // Member values follow the sorted parameter names: a1, a2 (d3), a3 (d4), d2 (r2).
                 let p = &fam.members[k * per_slice + m];
                 eprintln!(
                     "disagreement: r2 {r2} d3 {:.4} d4 {:.4}: map {} cusps {} ({} cusp points), boundary distance {:.4}, {} refinement(s), notes {:?}",
-                    p[2], p[3], rep.cuspidal, c.cuspidal, c.cusps.len(), dist[m], rep.refinements, rep.notes
+                    p[1], p[2], rep.cuspidal, c.cuspidal, c.cusps.len(), dist[m], rep.refinements, rep.notes
                 );
                 if dist[m] > 0.02 {
-                    far_failures.push((r2, p[2], p[3], dist[m]));
+                    far_failures.push((r2, p[1], p[2], dist[m]));
                 }
             }
         }
