@@ -11,11 +11,14 @@
 //! - [`math`]: frames, rotations, angle wrapping, finite differences
 //! - [`robot`]: the immutable robot model and its TOML / URDF loaders, bundled robots
 //! - [`kinematics`]: FK, geometric Jacobian, `det J`, manipulability, `grad det J`
+//! - [`collision`]: link bodies placed by FK, scene obstacles, self-collision, signed distances,
+//!   their joint-space gradient and conservative segment checks (parry)
 //!
 //! Units are SI throughout: m, rad, s, kg, N m.
 #![warn(missing_docs)]
 
 pub mod aspects;
+pub mod collision;
 pub mod dynamics;
 pub mod experiment;
 pub mod ik;

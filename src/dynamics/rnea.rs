@@ -383,6 +383,7 @@ mod tests {
             char_length: 1.0,
             gravity: Vector3::new(0.0, -9.81, 0.0),
             dh: None,
+            collision: Default::default(),
         }
     }
 

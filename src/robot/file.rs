@@ -47,7 +47,7 @@ pub struct FrameSpec {
 }
 
 impl FrameSpec {
-    fn build(&self, file: &str, field: &str) -> Result<Frame, RobotError> {
+    pub(crate) fn build(&self, file: &str, field: &str) -> Result<Frame, RobotError> {
         let three = |v: &Option<Vec<Num>>, sub: &str| -> Result<[f64; 3], RobotError> {
             let name = format!("{field}.{sub}");
             match v {
@@ -139,6 +139,8 @@ pub struct RobotFile {
     pub tool: Option<FrameSpec>,
     /// The joints, base to tip.
     pub joints: Vec<JointSpec>,
+    /// Collision bodies ([`super::shapes`]); default capsules of radius 0.05 m when absent.
+    pub collision: Option<super::shapes::CollisionSection>,
 }
 
 /// Check that a 3x3 inertia tensor is symmetric positive definite and satisfies the triangle
@@ -390,6 +392,8 @@ impl RobotFile {
                 flange = Frame::translation(0.0, 0.0, rows[n - 1].d);
             }
         }
+        let link_frames: Vec<Frame> = joints.iter().map(|j| j.link_frame).collect();
+        let collision = self.collision.clone().unwrap_or_default().build(file, &link_frames)?;
         Ok(Robot {
             name: self.name.clone(),
             source: file.to_string(),
@@ -401,6 +405,7 @@ impl RobotFile {
             char_length,
             gravity,
             dh: Some((self.convention, rows)),
+            collision,
         })
     }
 }

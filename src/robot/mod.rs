@@ -4,10 +4,12 @@
 pub mod error;
 pub mod file;
 pub mod model;
+pub mod shapes;
 pub mod urdf;
 
 pub use error::RobotError;
 pub use model::*;
+pub use shapes::{CollisionSpec, LinkShape, ShapeKind};
 
 /// Bundled robot files, embedded at compile time: `(name, TOML text)`.
 pub const BUNDLED: &[(&str, &str)] = &[

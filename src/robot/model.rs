@@ -159,6 +159,8 @@ pub struct Robot {
     pub gravity: Vector3<f64>,
     /// The DH table as written in the file, if the robot came from one.
     pub dh: Option<(Convention, Vec<DhRow>)>,
+    /// Collision bodies of the links ([`super::shapes`]).
+    pub collision: super::shapes::CollisionSpec,
 }
 
 impl Robot {

@@ -13,6 +13,7 @@
 use super::error::RobotError;
 use super::file::check_inertia;
 use super::model::*;
+use super::shapes::{CollisionSpec, LinkShape, ShapeKind};
 use crate::math::Frame;
 use nalgebra::{Matrix3, Rotation3, Vector3};
 use serde::Deserialize;
@@ -54,6 +55,59 @@ struct UJoint {
 
 struct ULink {
     inertial: Option<(Frame, f64, [f64; 6])>,
+    /// `<collision>` shapes in the link frame (meshes are skipped).
+    collision: Vec<(Frame, ShapeKind)>,
+}
+
+/// The supported `<collision>` geometries of a link: box, sphere, cylinder (about z) and
+/// capsule (about z, a common extension). Meshes are skipped: such a link keeps its default
+/// capsules when it has no other shape.
+fn collision_of(l: roxmltree::Node, lname: &str, file: &str) -> Result<Vec<(Frame, ShapeKind)>, RobotError> {
+    let mut out = Vec::new();
+    for (k, c) in l.children().filter(|c| c.has_tag_name("collision")).enumerate() {
+        let what = format!("link '{lname}' collision[{k}]");
+        let origin = origin_of(c, file, &what)?;
+        let Some(g) = c.children().find(|c| c.has_tag_name("geometry")) else { continue };
+        let Some(e) = g.children().find(|c| c.is_element()) else { continue };
+        let attr = |key: &str, n: usize| -> Result<Vec<f64>, RobotError> {
+            let s = e.attribute(key).ok_or_else(|| RobotError::Parse {
+                file: file.to_string(),
+                message: format!("{what}: <{}> has no `{key}`", e.tag_name().name()),
+            })?;
+            let v = parse_floats(s, file, &format!("{what} {key}"), n)?;
+            if v.iter().any(|&x| !(x > 0.0)) {
+                return Err(RobotError::invalid(
+                    file,
+                    None,
+                    &format!("{what}.{key}"),
+                    format!("must be > 0, got `{s}`"),
+                ));
+            }
+            Ok(v)
+        };
+        let shape = match e.tag_name().name() {
+            "box" => {
+                let s = attr("size", 3)?;
+                ShapeKind::Box { half_extents: Vector3::new(s[0], s[1], s[2]) * 0.5 }
+            }
+            "sphere" => ShapeKind::Sphere { radius: attr("radius", 1)?[0] },
+            "cylinder" => ShapeKind::Cylinder {
+                radius: attr("radius", 1)?[0],
+                half_length: 0.5 * attr("length", 1)?[0],
+            },
+            "capsule" => {
+                let h = 0.5 * attr("length", 1)?[0];
+                ShapeKind::Capsule {
+                    a: Vector3::new(0.0, 0.0, -h),
+                    b: Vector3::new(0.0, 0.0, h),
+                    radius: attr("radius", 1)?[0],
+                }
+            }
+            _ => continue,
+        };
+        out.push((origin, shape));
+    }
+    Ok(out)
 }
 
 fn parse_floats(s: &str, file: &str, what: &str, n: usize) -> Result<Vec<f64>, RobotError> {
@@ -130,7 +184,8 @@ pub fn parse_urdf(text: &str, file: &str, opts: &UrdfOptions) -> Result<Robot, R
                 Some((origin, mass, v))
             }
         };
-        links.insert(lname.to_string(), ULink { inertial });
+        let collision = collision_of(l, lname, file)?;
+        links.insert(lname.to_string(), ULink { inertial, collision });
     }
     let mut joints: Vec<UJoint> = Vec::new();
     for j in root.children().filter(|c| c.has_tag_name("joint")) {
@@ -240,6 +295,12 @@ pub fn parse_urdf(text: &str, file: &str, opts: &UrdfOptions) -> Result<Robot, R
         }
     };
     let mut out_joints = Vec::with_capacity(n);
+    let mut collision = CollisionSpec::default();
+    if let Some(first) = path.first() {
+        for (pose, shape) in links.get(&first.parent).map(|l| l.collision.clone()).unwrap_or_default() {
+            collision.shapes.push(LinkShape { link: 0, pose, shape });
+        }
+    }
     let mut acc = Frame::identity(); // fixed transform since the last rotated joint frame
     let mut last_c_inv = Frame::identity(); // rotated joint frame -> child link frame
     for j in &path {
@@ -290,6 +351,9 @@ pub fn parse_urdf(text: &str, file: &str, opts: &UrdfOptions) -> Result<Robot, R
             ));
         }
         let link = &links[&j.child];
+        for (pose, shape) in &link.collision {
+            collision.shapes.push(LinkShape { link: i + 1, pose: c_inv.mul(pose), shape: shape.clone() });
+        }
         let (iorig, mass, iv) = link.inertial.ok_or_else(|| {
             RobotError::invalid(file, loc, "inertial", format!("link '{}' has no <inertial>", j.child))
         })?;
@@ -339,6 +403,7 @@ pub fn parse_urdf(text: &str, file: &str, opts: &UrdfOptions) -> Result<Robot, R
         char_length: opts.char_length,
         gravity: Vector3::new(0.0, 0.0, -9.81),
         dh: None,
+        collision,
     })
 }
 
