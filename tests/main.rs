@@ -1,6 +1,7 @@
 //! End-to-end tests: one test binary, one module per area.
 
 mod aspects;
+mod collision;
 mod common;
 mod dynamics;
 mod ik;

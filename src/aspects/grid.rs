@@ -868,6 +868,7 @@ impl GridMap {
             bound: self.det_bound(),
             check_step: ps.check_step,
             min_step: ps.min_step,
+            collision: None,
         }
     }
 

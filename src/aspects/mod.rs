@@ -11,7 +11,9 @@
 //!   bound of `det(D J)` over the cell (certified mode, [`certified`]). Components come from a
 //!   union-find run in parallel over slabs (rayon) and merged at the seams ([`unionfind`]).
 //! - [`roadmap::Roadmap`]: a seeded PRM over all joints with k-nearest neighbours and lazily
-//!   validated edges, for spaces where the grid is too big.
+//!   validated edges, for spaces where the grid is too big, and for collision bodies
+//!   ([`build_with_collision`]): samples in collision are dropped and every edge passes a
+//!   conservative distance-based check ([`crate::collision`]) at build time.
 //!
 //! Both implement [`AspectMap`]: `locate(q)`, `connected(qa, qb)` and `path(qa, qb)` (A* inside
 //! the component, shortcutting, lifting to all joints, and a dense re-check of
@@ -303,6 +305,13 @@ pub enum Location {
     },
     /// Outside the joint limits (limits domain).
     OutsideLimits,
+    /// Two bodies (or a body and an obstacle) are closer than the scene's margin.
+    Collision {
+        /// `mu` at the configuration.
+        mu: f64,
+        /// The first pair found too close, e.g. ``link 3 capsule 0 / obstacle `wall` ``.
+        pair: String,
+    },
 }
 
 impl Location {
@@ -395,6 +404,27 @@ pub enum Aspects {
     Grid(GridMap),
     /// Roadmap over all joints.
     Roadmap(Roadmap),
+}
+
+/// Build the map the settings ask for, with collision bodies when `collision` is given.
+///
+/// Collisions depend on every joint, so the projection onto the relevant joints does not hold
+/// for them: with bodies the map is always a [`Roadmap`] over all joints (whatever
+/// [`AspectSettings::sampler`] says), whose edges pass a conservative collision check.
+pub fn build_with_collision(
+    robot: &Robot,
+    settings: &AspectSettings,
+    collision: Option<std::sync::Arc<crate::collision::CollisionModel>>,
+) -> Result<Aspects, AspectError> {
+    match collision {
+        None => build(robot, settings),
+        Some(c) => {
+            let mut s = settings.clone();
+            s.sampler = Sampler::Roadmap;
+            s.certified = false;
+            Ok(Aspects::Roadmap(Roadmap::build_with(robot, &s, Some(c))?))
+        }
+    }
 }
 
 /// Build the map the settings ask for.

@@ -19,6 +19,7 @@
 use super::certified::DetBound;
 use super::unionfind::NONE;
 use super::{AspectError, Domain, Evidence, Location};
+use crate::collision::CollisionModel;
 use crate::kinematics;
 use crate::math::wrap_to_pi;
 use crate::robot::{Robot, MAX_JOINTS};
@@ -195,6 +196,9 @@ pub struct SegmentChecker<'a> {
     pub check_step: f64,
     /// Smallest proof subinterval (rad).
     pub min_step: f64,
+    /// Collision bodies: when present, a segment also has to pass the conservative collision
+    /// check of [`CollisionModel::check_segment`] (a blocked segment is `Failed`).
+    pub collision: Option<&'a CollisionModel>,
 }
 
 impl SegmentChecker<'_> {
@@ -225,6 +229,15 @@ impl SegmentChecker<'_> {
             out.evals += 1;
             out.min = out.min.min(f);
             if f.is_nan() || f < self.eps {
+                out.status = SegmentStatus::Failed;
+                out.lower = f64::NEG_INFINITY;
+                return out;
+            }
+        }
+        if let Some(cm) = self.collision {
+            let c = cm.check_segment(a, b);
+            out.evals += c.queries;
+            if !c.free {
                 out.status = SegmentStatus::Failed;
                 out.lower = f64::NEG_INFINITY;
                 return out;

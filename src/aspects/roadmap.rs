@@ -18,6 +18,7 @@ use super::{
     check_q, fixed_configuration, AspectError, AspectMap, AspectSettings, Component, Domain, Evidence,
     Location, MapStats,
 };
+use crate::collision::CollisionModel;
 use crate::kinematics;
 use crate::math::wrap_to_pi;
 use crate::robot::{Robot, MAX_JOINTS};
@@ -25,7 +26,7 @@ use rand::{Rng, SeedableRng};
 use rayon::prelude::*;
 use std::f64::consts::PI;
 use std::sync::atomic::{AtomicU64, AtomicU8, Ordering};
-use std::sync::{Mutex, OnceLock};
+use std::sync::{Arc, Mutex, OnceLock};
 use std::time::Instant;
 
 const UNKNOWN: u8 = 0;
@@ -59,6 +60,9 @@ pub struct Roadmap {
     domain_volume: f64,
     drawn: usize,
     stats: MapStats,
+    /// Collision bodies: samples in collision are dropped and every edge is checked
+    /// conservatively at build time.
+    collision: Option<Arc<CollisionModel>>,
 }
 
 fn shortest(periodic: &[bool], a: &[f64], b: &[f64], out: &mut [f64]) -> f64 {
@@ -77,7 +81,24 @@ fn shortest(periodic: &[bool], a: &[f64], b: &[f64], out: &mut [f64]) -> f64 {
 impl Roadmap {
     /// Sample, connect and find components.
     pub fn build(robot: &Robot, settings: &AspectSettings) -> Result<Roadmap, AspectError> {
+        Self::build_with(robot, settings, None)
+    }
+
+    /// Sample, connect and find components, with collision bodies when `collision` is given
+    /// (built for the same robot): samples in collision are dropped, and every edge must pass
+    /// [`CollisionModel::check_segment`] at build time (a conservative distance-based step that
+    /// cannot tunnel through a thin obstacle), so the components respect the obstacles.
+    pub fn build_with(
+        robot: &Robot,
+        settings: &AspectSettings,
+        collision: Option<Arc<CollisionModel>>,
+    ) -> Result<Roadmap, AspectError> {
         let t0 = Instant::now();
+        if let Some(c) = &collision {
+            if c.robot().dof() != robot.dof() {
+                return Err(AspectError::SizeMismatch { got: c.robot().dof(), expected: robot.dof() });
+            }
+        }
         let n = robot.dof();
         settings.validate(n)?;
         let rel = kinematics::relevant_joints(robot);
@@ -98,7 +119,18 @@ impl Roadmap {
             })
             .collect();
         let eps = settings.eps;
-        let vals: Vec<f64> = raw.par_chunks(n).map(|q| kinematics::scaled_det(robot, q)).collect();
+        let cm = collision.as_deref();
+        let vals: Vec<f64> = raw
+            .par_chunks(n)
+            .map(|q| {
+                let f = kinematics::scaled_det(robot, q);
+                if f.abs() >= eps && cm.is_some_and(|c| !c.is_free(q)) {
+                    f64::NAN // in collision: dropped like a singular sample
+                } else {
+                    f
+                }
+            })
+            .collect();
         let mut samples = Vec::new();
         let mut signs = Vec::new();
         for (i, &f) in vals.iter().enumerate() {
@@ -145,7 +177,17 @@ impl Roadmap {
                     qm[j] = qa[j] + 0.5 * d[j];
                 }
                 let f = kinematics::scaled_det(robot, &qm[..n]) * signs[a as usize] as f64;
-                AtomicU8::new(if f >= eps && f > 0.0 { UNKNOWN } else { INVALID })
+                let mut ok = f >= eps && f > 0.0;
+                if ok {
+                    if let Some(c) = cm {
+                        let mut qb2 = [0.0; MAX_JOINTS];
+                        for j in 0..n {
+                            qb2[j] = qa[j] + d[j];
+                        }
+                        ok = c.check_segment(qa, &qb2[..n]).free;
+                    }
+                }
+                AtomicU8::new(if ok { UNKNOWN } else { INVALID })
             })
             .collect();
         // Adjacency (CSR).
@@ -184,6 +226,7 @@ impl Roadmap {
             domain_volume,
             drawn,
             stats: MapStats::default(),
+            collision,
         };
         rm.refresh();
         let t2 = Instant::now();
@@ -303,6 +346,7 @@ impl Roadmap {
             bound: self.det_bound(),
             check_step: ps.check_step,
             min_step: ps.min_step,
+            collision: self.collision.as_deref(),
         }
     }
 
@@ -320,6 +364,11 @@ impl Roadmap {
         }
         if !(mu >= self.settings.eps && f != 0.0) {
             return Ok(Location::Singular { mu });
+        }
+        if let Some(c) = &self.collision {
+            if let Some(p) = c.first_collision(q) {
+                return Ok(Location::Collision { mu, pair: c.pair_name(p) });
+            }
         }
         let s: i8 = if f > 0.0 { 1 } else { -1 };
         let n = self.n;
@@ -606,6 +655,37 @@ impl<'a> KdTree<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// No edge that survives the build crosses a 2 mm strip that link 1 of the non-orthogonal
+    /// 3R must pass whenever joint 1 crosses pi/2 (mod 2 pi): every edge whose joint-1
+    /// coordinate crosses pi/2 or -3 pi/2 is invalid (20000 samples, k = 12, seed 2).
+    #[test]
+    fn no_edge_tunnels_a_thin_strip() {
+        let r = crate::robot::bundled("nonorth3r").unwrap();
+        let scene = crate::collision::Scene::parse(
+            "[[obstacles]]\nname = \"strip\"\nshape = \"box\"\nhalf_extents = [0.001, 0.95, 0.1]\nxyz = [0.0, 2.05, 0.0]\n",
+            "strip.toml",
+        )
+        .unwrap();
+        let cm = Arc::new(CollisionModel::new(&r, Some(&scene)).unwrap());
+        let s = AspectSettings {
+            sampler: super::super::Sampler::Roadmap,
+            roadmap_samples: 20000,
+            seed: 2,
+            ..AspectSettings::default()
+        };
+        let m = Roadmap::build_with(&r, &s, Some(cm)).unwrap();
+        let mut crossing = 0;
+        for (e, &(a, b)) in m.edges.iter().enumerate() {
+            let (x, y) = (m.node(a)[0], m.node(b)[0]);
+            let (lo, hi) = (x.min(y), x.max(y));
+            if [PI / 2.0, -1.5 * PI].iter().any(|&c| lo < c && c < hi) {
+                crossing += 1;
+                assert_eq!(m.state[e].load(Ordering::Relaxed), INVALID, "edge {x} -> {y} tunnels the strip");
+            }
+        }
+        assert!(crossing > 100, "only {crossing} edges cross the strip");
+    }
 
     /// The kd-tree returns the same neighbours as a brute-force scan (periodic and non-periodic
     /// joints mixed, 2000 points in 4D, seed 9).

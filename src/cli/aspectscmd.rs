@@ -743,5 +743,6 @@ fn describe(l: &Location) -> String {
         Location::Singular { mu } => format!("singular (mu {mu:.3e} < eps)"),
         Location::Blocked { mu } => format!("blocked: not joined to the map (mu {mu:.3e})"),
         Location::OutsideLimits => "outside the joint limits".into(),
+        Location::Collision { pair, .. } => format!("in collision: {pair}"),
     }
 }

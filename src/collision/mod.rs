@@ -169,6 +169,20 @@ pub struct CollisionModel {
     pub scene_name: String,
 }
 
+impl std::fmt::Debug for CollisionModel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("CollisionModel")
+            .field("robot", &self.robot.name)
+            .field("scene", &self.scene_name)
+            .field("bodies", &self.bodies.len())
+            .field("obstacles", &self.obstacles.len())
+            .field("pairs", &self.pairs.len())
+            .field("margin", &self.margin)
+            .field("tolerance", &self.tolerance)
+            .finish()
+    }
+}
+
 fn iso(f: &Frame) -> Isometry3<f64> {
     f.to_isometry()
 }
