@@ -45,6 +45,10 @@ pub struct MapArgs {
     /// Roadmap seed.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Scene file (TOML: obstacles and margin). With a scene the map is a roadmap over all
+    /// joints whose samples and edges are collision-checked (links, obstacles, self-collision).
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
 }
 
 impl MapArgs {
@@ -74,7 +78,7 @@ impl MapArgs {
             seed: self.seed,
             ..AspectSettings::default()
         };
-        s.validate(if self.roadmap { robot.dof() } else { k })?;
+        s.validate(if self.roadmap || self.scene.is_some() { robot.dof() } else { k })?;
         Ok(s)
     }
 }
@@ -328,7 +332,7 @@ fn mode_name(s: &AspectSettings) -> &'static str {
 pub fn aspects_cmd(a: AspectsArgs) -> Result<ExitCode> {
     let robot = load_robot(&a.robot)?;
     let settings = a.map.settings(&robot, a.domain)?;
-    let map = aspects::build(&robot, &settings)?;
+    let map = aspects::build_with_collision(&robot, &settings, load_collision(&robot, a.map.scene.as_deref())?)?;
     let comps = map.components();
     let st = map.stats();
     let total_vol: f64 = comps.iter().map(|c| c.volume).sum::<f64>().max(1e-300);
@@ -587,7 +591,7 @@ pub fn connect_cmd(a: ConnectArgs) -> Result<ExitCode> {
             .collect::<Vec<_>>(),
         Domain::Torus => res.solutions.clone(),
     };
-    let map = aspects::build(&robot, &settings)?;
+    let map = aspects::build_with_collision(&robot, &settings, load_collision(&robot, a.map.scene.as_deref())?)?;
     let ps = PathSettings::default();
     let l0 = map.locate(&q0)?;
     let evidence = map.evidence();
@@ -626,8 +630,17 @@ pub fn connect_cmd(a: ConnectArgs) -> Result<ExitCode> {
         }
     }
     if let Some(png) = &a.png {
-        let Aspects::Grid(g) = &map else {
-            bail!("--png needs the grid sampler");
+        // With a scene the map is a roadmap: draw its paths on the (collision-free) grid map of
+        // the relevant joints.
+        let background;
+        let (g, pic_settings) = match &map {
+            Aspects::Grid(g) => (g, settings.clone()),
+            Aspects::Roadmap(_) if a.map.scene.is_some() => {
+                let s = AspectSettings { sampler: Sampler::Grid, ..settings.clone() };
+                background = build_grid(&robot, &s)?;
+                (&background, s)
+            }
+            _ => bail!("--png needs the grid sampler (or --scene)"),
         };
         let pic = picture_axes(g, None, Some(&q0))?;
         let (a0, a1) = pic.ax;
@@ -670,7 +683,7 @@ pub fn connect_cmd(a: ConnectArgs) -> Result<ExitCode> {
                 }
             })
             .collect();
-        draw_map(g, &pic, png, &robot, &settings, markers, paths, " with IKS")?;
+        draw_map(g, &pic, png, &robot, &pic_settings, markers, paths, " with IKS")?;
     }
     if a.json {
         print_json(&json!({

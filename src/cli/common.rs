@@ -20,6 +20,17 @@ pub fn load_robot(name: &str) -> Result<Robot> {
     Ok(robot::load(name)?)
 }
 
+/// The collision model of `robot` with the scene file `scene` (obstacles and margin), or
+/// `None` without a scene.
+pub fn load_collision(
+    robot: &Robot,
+    scene: Option<&std::path::Path>,
+) -> Result<Option<std::sync::Arc<cuspidal::collision::CollisionModel>>> {
+    let Some(p) = scene else { return Ok(None) };
+    let sc = cuspidal::collision::Scene::load(p)?;
+    Ok(Some(std::sync::Arc::new(cuspidal::collision::CollisionModel::new(robot, Some(&sc))?)))
+}
+
 /// Parse a configuration for `robot`, checking its length.
 pub fn parse_q(robot: &Robot, s: &str, deg: bool) -> Result<Vec<f64>> {
     let q = parse_list(s, "--q", deg)?;

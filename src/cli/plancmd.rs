@@ -36,6 +36,14 @@ pub struct MapOpts {
     /// Grid resolution per relevant joint of the aspect map.
     #[arg(long, default_value_t = 256)]
     pub map_resolution: usize,
+    /// Scene file (TOML: obstacles and margin). Turns the aspect map on, as a collision-checked
+    /// roadmap over all joints: pairs it cannot join are skipped and the OCPs start from its
+    /// collision-free paths.
+    #[arg(long)]
+    pub scene: Option<std::path::PathBuf>,
+    /// Roadmap samples of the collision-checked map (with --scene).
+    #[arg(long, default_value_t = 20000)]
+    pub map_samples: usize,
 }
 
 #[derive(Args, Debug)]
@@ -337,9 +345,21 @@ fn build_map(robot: &Robot, m: &MapOpts, eps: f64) -> Result<Option<aspects::Asp
     let on = match m.map.as_str() {
         "on" => true,
         "off" => false,
-        "auto" => robot.task == Task::Position,
+        "auto" => robot.task == Task::Position || m.scene.is_some(),
         other => bail!("--map: `{other}` is not one of auto, on, off"),
     };
+    if let Some(cm) = load_collision(robot, m.scene.as_deref())? {
+        anyhow::ensure!(on, "--scene needs the aspect map (drop --map off)");
+        let settings = aspects::AspectSettings {
+            eps,
+            sampler: aspects::Sampler::Roadmap,
+            roadmap_samples: m.map_samples,
+            ..aspects::AspectSettings::default()
+        };
+        return Ok(Some(
+            aspects::build_with_collision(robot, &settings, Some(cm)).context("building the aspect map")?,
+        ));
+    }
     if !on {
         return Ok(None);
     }

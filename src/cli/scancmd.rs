@@ -7,7 +7,7 @@ use cuspidal::aspects::Domain;
 use cuspidal::experiment::io::write_json_atomic;
 use cuspidal::robot::Robot;
 use cuspidal::scan::family::Family;
-use cuspidal::scan::robot_scan::{scan_robot, ScanReport, ScanSettings};
+use cuspidal::scan::robot_scan::{scan_robot, scan_robot_with, ScanReport, ScanSettings};
 use cuspidal::scan::sweep::{self, Row, Shard};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -37,6 +37,10 @@ pub struct ScanOpts {
     /// Scan settings file (TOML, fields of `ScanSettings`); flags override it.
     #[arg(long)]
     pub settings: Option<PathBuf>,
+    /// Scene file (TOML: obstacles and margin), `scan` only: the map becomes a
+    /// collision-checked roadmap over all joints.
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
 }
 
 impl ScanOpts {
@@ -143,7 +147,7 @@ fn print_report(r: &ScanReport) {
 pub fn scan(a: ScanArgs) -> Result<ExitCode> {
     let robot = load_robot(&a.robot)?;
     let s = a.opts.build(&robot, 2000)?;
-    let rep = scan_robot(&robot, &s)?;
+    let rep = scan_robot_with(&robot, &s, load_collision(&robot, a.opts.scene.as_deref())?)?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&rep)?);
     } else {

@@ -240,6 +240,16 @@ fn analyse_pose(
 
 /// Scan one robot.
 pub fn scan_robot(robot: &Robot, settings: &ScanSettings) -> Result<ScanReport, ScanError> {
+    scan_robot_with(robot, settings, None)
+}
+
+/// [`scan_robot`] with collision bodies: the aspect map is the collision-checked roadmap of
+/// [`aspects::build_with_collision`], so IKS are counted per collision-free component.
+pub fn scan_robot_with(
+    robot: &Robot,
+    settings: &ScanSettings,
+    collision: Option<std::sync::Arc<crate::collision::CollisionModel>>,
+) -> Result<ScanReport, ScanError> {
     let t0 = std::time::Instant::now();
     if settings.poses == 0 {
         return Err(ScanError::Settings("poses must be >= 1".into()));
@@ -247,7 +257,7 @@ pub fn scan_robot(robot: &Robot, settings: &ScanSettings) -> Result<ScanReport, 
     if !(0.0..=1.0).contains(&settings.boundary_fraction) {
         return Err(ScanError::Settings("boundary_fraction must be in [0, 1]".into()));
     }
-    let map = aspects::build(robot, &settings.aspects)?;
+    let map = aspects::build_with_collision(robot, &settings.aspects, collision)?;
     let comps = map.components();
     let components_pos = comps.iter().filter(|c| c.sign > 0).count();
     let components_neg = comps.iter().filter(|c| c.sign < 0).count();
