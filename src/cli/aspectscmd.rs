@@ -332,7 +332,8 @@ fn mode_name(s: &AspectSettings) -> &'static str {
 pub fn aspects_cmd(a: AspectsArgs) -> Result<ExitCode> {
     let robot = load_robot(&a.robot)?;
     let settings = a.map.settings(&robot, a.domain)?;
-    let map = aspects::build_with_collision(&robot, &settings, load_collision(&robot, a.map.scene.as_deref())?)?;
+    let map =
+        aspects::build_with_collision(&robot, &settings, load_collision(&robot, a.map.scene.as_deref())?)?;
     let comps = map.components();
     let st = map.stats();
     let total_vol: f64 = comps.iter().map(|c| c.volume).sum::<f64>().max(1e-300);
@@ -591,7 +592,8 @@ pub fn connect_cmd(a: ConnectArgs) -> Result<ExitCode> {
             .collect::<Vec<_>>(),
         Domain::Torus => res.solutions.clone(),
     };
-    let map = aspects::build_with_collision(&robot, &settings, load_collision(&robot, a.map.scene.as_deref())?)?;
+    let map =
+        aspects::build_with_collision(&robot, &settings, load_collision(&robot, a.map.scene.as_deref())?)?;
     let ps = PathSettings::default();
     let l0 = map.locate(&q0)?;
     let evidence = map.evidence();

@@ -673,7 +673,7 @@ mod tests {
     }
 
     /// Default capsules follow the DH segments: nonorth3r has an `a` and a `d` segment on link
-    /// 2 and 3, one on link 1, and no base body; non-adjacent links are paired.
+    /// 2 and 3, one on link 1, and no base body; non-adjacent links are paired unless allowed.
     #[test]
     fn default_bodies_and_pairs() {
         let r = bundled("nonorth3r").unwrap();
@@ -682,8 +682,13 @@ mod tests {
         assert_eq!(per_link, vec![0, 1, 2, 2]);
         let obstacle_pairs = m.pairs.iter().filter(|p| matches!(p.b, Other::Obstacle(_))).count();
         assert_eq!(obstacle_pairs, 5 * 3);
-        // Self pairs: link 1 with link 3 only (1-2 and 2-3 are adjacent): 1 x 2 bodies.
-        assert_eq!(m.pairs.len() - obstacle_pairs, 2);
+        // The bundled file allows the pair (1, 3), the only non-adjacent one.
+        assert_eq!(m.pairs.len() - obstacle_pairs, 0);
+        // Without it: link 1 with link 3 (1-2 and 2-3 are adjacent), 1 x 2 bodies.
+        let mut r2 = r.clone();
+        r2.collision.allowed_pairs.clear();
+        let m2 = CollisionModel::new(&r2, Some(&wall_scene())).unwrap();
+        assert_eq!(m2.pairs.len() - obstacle_pairs, 2);
     }
 
     /// The analytic gradient `n . (J_b - J_a)` matches central differences of the signed
