@@ -7,3 +7,4 @@ mod dynamics;
 mod ik;
 mod ocp;
 mod robot;
+mod scan;
