@@ -75,6 +75,30 @@ fn obstacle_splits_a_component() {
     }
 }
 
+/// The scenario of experiments/collision_amc.toml: after the ball is placed, the time-optimal
+/// return from q_b1 to q_a2 (another IKS of z_a in the same aspect) is collision-free at and
+/// between the verification substeps, while the return to q_a1 collides with the ball, and the
+/// check names it.
+#[test]
+fn ocp_return_is_checked_against_the_obstacle() {
+    let r = robot::load("nonorth3r").unwrap();
+    let path = format!("{}/experiments/scenes/nonorth3r_block.toml", env!("CARGO_MANIFEST_DIR"));
+    let scene = Scene::load(std::path::Path::new(&path)).unwrap();
+    let cm = CollisionModel::new(&r, Some(&scene)).unwrap();
+    let s = cuspidal::ocp::OcpSettings::default();
+    let qb1 = [0.3, 5.083185, 1.9];
+    for (qt, free) in [([-1.674004, 2.13356, 1.258117], true), ([0.627529, 1.012616, 2.602793], false)] {
+        let res = cuspidal::ocp::solve_pair(&r, &qb1, &qt, cuspidal::ocp::Connection::Straight, &s).unwrap();
+        assert_eq!(res.status, cuspidal::ocp::OcpStatus::Optimal, "{qt:?}");
+        let samples = res.trajectory.as_ref().unwrap().resample(&r, s.verify_substeps);
+        let c = cuspidal::ocp::collision::verify_collision(&cm, &samples);
+        assert_eq!(c.passed, free, "{qt:?}: {c:?}");
+        if !free {
+            assert!(c.blocking_pair.as_deref().unwrap().contains("ball"), "{c:?}");
+        }
+    }
+}
+
 /// Independent re-check: samples every 2e-4 rad along the polyline; the exact distance of
 /// every pair stays above `margin - tolerance` (the guarantee of the conservative check).
 fn assert_dense_free(cm: &CollisionModel, pts: &[Vec<f64>]) {

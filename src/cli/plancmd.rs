@@ -143,6 +143,10 @@ pub struct PairArgs {
     /// result) as JSON to this file, for `experiments/casadi_reference.py`.
     #[arg(long)]
     pub export: Option<String>,
+    /// Scene file (TOML: obstacles and margin): verify the trajectory against the collision
+    /// bodies at every verification substep and between them (exit 1 when it collides).
+    #[arg(long)]
+    pub scene: Option<std::path::PathBuf>,
     #[command(flatten)]
     pub opts: OcpOpts,
 }
@@ -197,6 +201,15 @@ fn pair(a: PairArgs) -> Result<ExitCode> {
     let s = load_settings(&a.opts)?;
     let r = ocp::solve_pair(&robot, &q0, &qt, Connection::Straight, &s)?;
     let mut summary = result_json(&r);
+    let collision = match (load_collision(&robot, a.scene.as_deref())?, &r.trajectory) {
+        (Some(cm), Some(traj)) => {
+            Some(ocp::collision::verify_collision(&cm, &traj.resample(&robot, s.verify_substeps)))
+        }
+        _ => None,
+    };
+    if let (Some(c), Some(obj)) = (&collision, summary.as_object_mut()) {
+        obj.insert("collision".into(), serde_json::to_value(c)?);
+    }
     if let Some(obj) = summary.as_object_mut() {
         obj.insert("robot".into(), json!(robot.name));
         obj.insert("q0".into(), json!(q0));
@@ -216,6 +229,18 @@ fn pair(a: PairArgs) -> Result<ExitCode> {
         print_json(&summary)?;
     } else {
         print_human(&r);
+        if let Some(c) = &collision {
+            match &c.blocking_pair {
+                None => println!(
+                    "collision check passed: min distance {:.4} m at t = {:.3} s",
+                    c.min_distance, c.min_distance_t
+                ),
+                Some(p) => println!("COLLISION: {p} at t = {:.3} s", c.blocking_t.unwrap_or(f64::NAN)),
+            }
+        }
+    }
+    if collision.as_ref().is_some_and(|c| !c.passed) {
+        return Ok(ExitCode::from(1));
     }
     Ok(exit_for(r.status))
 }

@@ -6,6 +6,8 @@
 //! - [`sqp`]: the Sl1QP trust-region SQP over clarabel QPs.
 //! - [`guess`]: the jerk-limited time scaling of the aspect path (initial guess).
 //! - [`verify`]: dense exact re-integration and the check of every constraint between nodes.
+//! - [`collision`]: the check of a verified trajectory against collision bodies (scene obstacles,
+//!   self-collision) at and between the verification substeps, naming the blocking pair.
 //!
 //! [`solve_pair`] runs the whole chain and reports an [`OcpStatus`]; `Err` only for misuse
 //! (wrong lengths, non-finite values, invalid settings).
@@ -22,6 +24,7 @@
 // Index loops over joints and nodes read best in this numerical code.
 #![allow(clippy::needless_range_loop)]
 
+pub mod collision;
 pub mod guess;
 pub mod settings;
 pub mod sqp;
