@@ -664,15 +664,17 @@ pub fn connect_cmd(a: ConnectArgs) -> Result<ExitCode> {
             if Some(i) == start_iks {
                 continue;
             }
-            let same = l0.component().is_some() && map.locate(&s.q)?.component() == l0.component();
+            let loc_s = map.locate(&s.q)?;
+            let same = l0.component().is_some() && loc_s.component() == l0.component();
+            let tag = if matches!(loc_s, Location::Collision { .. }) { " (in collision)" } else { "" };
             let (x, y) = wrap1(s.q[j0], s.q[j1]);
             // Copies that differ only in other joints coincide in the picture: one marker.
             if let Some(m) = markers.iter_mut().find(|m| (m.x - x).abs() < 1e-6 && (m.y - y).abs() < 1e-6) {
-                m.label.push_str(&format!(",{}", i + 1));
+                m.label.push_str(&format!(",{}{tag}", i + 1));
                 m.filled |= same;
                 continue;
             }
-            markers.push(Marker { x, y, label: format!("{}", i + 1), filled: same });
+            markers.push(Marker { x, y, label: format!("{}{tag}", i + 1), filled: same });
         }
         let paths: Vec<Polyline> = results
             .iter()
