@@ -45,6 +45,10 @@ pub struct MapArgs {
     /// Roadmap seed.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Scene file (TOML: obstacles and margin). With a scene the map is a roadmap over all
+    /// joints whose samples and edges are collision-checked (links, obstacles, self-collision).
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
 }
 
 impl MapArgs {
@@ -74,7 +78,7 @@ impl MapArgs {
             seed: self.seed,
             ..AspectSettings::default()
         };
-        s.validate(if self.roadmap { robot.dof() } else { k })?;
+        s.validate(if self.roadmap || self.scene.is_some() { robot.dof() } else { k })?;
         Ok(s)
     }
 }
@@ -328,7 +332,8 @@ fn mode_name(s: &AspectSettings) -> &'static str {
 pub fn aspects_cmd(a: AspectsArgs) -> Result<ExitCode> {
     let robot = load_robot(&a.robot)?;
     let settings = a.map.settings(&robot, a.domain)?;
-    let map = aspects::build(&robot, &settings)?;
+    let map =
+        aspects::build_with_collision(&robot, &settings, load_collision(&robot, a.map.scene.as_deref())?)?;
     let comps = map.components();
     let st = map.stats();
     let total_vol: f64 = comps.iter().map(|c| c.volume).sum::<f64>().max(1e-300);
@@ -587,7 +592,8 @@ pub fn connect_cmd(a: ConnectArgs) -> Result<ExitCode> {
             .collect::<Vec<_>>(),
         Domain::Torus => res.solutions.clone(),
     };
-    let map = aspects::build(&robot, &settings)?;
+    let map =
+        aspects::build_with_collision(&robot, &settings, load_collision(&robot, a.map.scene.as_deref())?)?;
     let ps = PathSettings::default();
     let l0 = map.locate(&q0)?;
     let evidence = map.evidence();
@@ -626,8 +632,17 @@ pub fn connect_cmd(a: ConnectArgs) -> Result<ExitCode> {
         }
     }
     if let Some(png) = &a.png {
-        let Aspects::Grid(g) = &map else {
-            bail!("--png needs the grid sampler");
+        // With a scene the map is a roadmap: draw its paths on the (collision-free) grid map of
+        // the relevant joints.
+        let background;
+        let (g, pic_settings) = match &map {
+            Aspects::Grid(g) => (g, settings.clone()),
+            Aspects::Roadmap(_) if a.map.scene.is_some() => {
+                let s = AspectSettings { sampler: Sampler::Grid, ..settings.clone() };
+                background = build_grid(&robot, &s)?;
+                (&background, s)
+            }
+            _ => bail!("--png needs the grid sampler (or --scene)"),
         };
         let pic = picture_axes(g, None, Some(&q0))?;
         let (a0, a1) = pic.ax;
@@ -649,15 +664,17 @@ pub fn connect_cmd(a: ConnectArgs) -> Result<ExitCode> {
             if Some(i) == start_iks {
                 continue;
             }
-            let same = l0.component().is_some() && map.locate(&s.q)?.component() == l0.component();
+            let loc_s = map.locate(&s.q)?;
+            let same = l0.component().is_some() && loc_s.component() == l0.component();
+            let tag = if matches!(loc_s, Location::Collision { .. }) { " (in collision)" } else { "" };
             let (x, y) = wrap1(s.q[j0], s.q[j1]);
             // Copies that differ only in other joints coincide in the picture: one marker.
             if let Some(m) = markers.iter_mut().find(|m| (m.x - x).abs() < 1e-6 && (m.y - y).abs() < 1e-6) {
-                m.label.push_str(&format!(",{}", i + 1));
+                m.label.push_str(&format!(",{}{tag}", i + 1));
                 m.filled |= same;
                 continue;
             }
-            markers.push(Marker { x, y, label: format!("{}", i + 1), filled: same });
+            markers.push(Marker { x, y, label: format!("{}{tag}", i + 1), filled: same });
         }
         let paths: Vec<Polyline> = results
             .iter()
@@ -670,7 +687,7 @@ pub fn connect_cmd(a: ConnectArgs) -> Result<ExitCode> {
                 }
             })
             .collect();
-        draw_map(g, &pic, png, &robot, &settings, markers, paths, " with IKS")?;
+        draw_map(g, &pic, png, &robot, &pic_settings, markers, paths, " with IKS")?;
     }
     if a.json {
         print_json(&json!({
@@ -678,7 +695,8 @@ pub fn connect_cmd(a: ConnectArgs) -> Result<ExitCode> {
             "q0": q0,
             "start": l0,
             "domain": settings.domain.to_string(),
-            "mode": mode_name(&settings),
+            "mode": if a.map.scene.is_some() { "roadmap" } else { mode_name(&settings) },
+            "scene": a.map.scene.as_ref().map(|p| p.display().to_string()),
             "evidence": evidence.to_string(),
             "eps": settings.eps,
             "ik_reason": res.reason,
@@ -743,5 +761,6 @@ fn describe(l: &Location) -> String {
         Location::Singular { mu } => format!("singular (mu {mu:.3e} < eps)"),
         Location::Blocked { mu } => format!("blocked: not joined to the map (mu {mu:.3e})"),
         Location::OutsideLimits => "outside the joint limits".into(),
+        Location::Collision { pair, .. } => format!("in collision: {pair}"),
     }
 }

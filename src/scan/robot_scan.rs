@@ -404,6 +404,16 @@ fn run_pass(robot: &Robot, map: &dyn AspectMap, samples: Vec<Vec<f64>>, settings
 /// the last pass. When the map finds a witness and the cusp search found no cusp, the cusp
 /// search is repeated on a grid twice as fine.
 pub fn scan_robot(robot: &Robot, settings: &ScanSettings) -> Result<ScanReport, ScanError> {
+    scan_robot_with(robot, settings, None)
+}
+
+/// [`scan_robot`] with collision bodies: the aspect map is the collision-checked roadmap of
+/// [`aspects::build_with_collision`], so IKS are counted per collision-free component.
+pub fn scan_robot_with(
+    robot: &Robot,
+    settings: &ScanSettings,
+    collision: Option<std::sync::Arc<crate::collision::CollisionModel>>,
+) -> Result<ScanReport, ScanError> {
     let t0 = std::time::Instant::now();
     if settings.poses == 0 {
         return Err(ScanError::Settings("poses must be >= 1".into()));
@@ -423,7 +433,7 @@ pub fn scan_robot(robot: &Robot, settings: &ScanSettings) -> Result<ScanReport, 
     let mut rejected = 0;
     let mut refinements = 0;
     let (map, pass) = loop {
-        let map = aspects::build(robot, &aspects_settings)?;
+        let map = aspects::build_with_collision(robot, &aspects_settings, collision.clone())?;
         let samples = draw_samples(
             robot,
             map.domain(),
