@@ -104,6 +104,10 @@ pub struct OcpSettings {
     /// Maximum iterative-refinement steps of clarabel's KKT solves. Default 2 (clarabel's 10
     /// spends a third of the QP time refining without changing the SQP iterates measurably).
     pub qp_refine_max_iter: u32,
+    /// Solve each QP first with the linearised dynamics as hard equalities (no elastic slacks,
+    /// a KKT system about a third smaller); once such a QP fails (infeasible linearisation),
+    /// the elastic QP is used for the rest of the solve. Default true.
+    pub qp_hard_dynamics: bool,
     /// Nonmonotone trust region: a step is accepted when it decreases the largest merit value
     /// of the last `nonmonotone` accepted iterates (plus the current one) by `tr_eta` times the
     /// predicted decrease; 0 gives the classical monotone test. Default 5 (halves the QP count
@@ -156,6 +160,7 @@ impl Default for OcpSettings {
             qp_tol: 1e-8,
             qp_tol_adaptive: false,
             qp_refine_max_iter: 2,
+            qp_hard_dynamics: true,
             nonmonotone: 5,
             verbose: false,
             verify_substeps: 40,

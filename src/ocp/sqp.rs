@@ -30,6 +30,13 @@
 //! The QP has a fixed sparsity pattern (structural zeros kept), presolve is off, and one
 //! clarabel solver is built in the first iteration and then updated with
 //! [`DefaultSolver::update_data`], so the symbolic factorisation is reused.
+//!
+//! # Hard dynamics first
+//! With `qp_hard_dynamics` (default) each QP is first solved without the dynamics slacks
+//! `p, m` (the linearised dynamics as hard equalities: 987 instead of 1887 QP variables and
+//! 2620 instead of 3520 rows on the nonorth3r pair at N = 50), with its own reused solver.
+//! The first time such a QP fails (infeasible linearisation inside the trust region, or a
+//! numerical failure), the elastic QP above is solved instead and used from then on.
 
 use super::settings::OcpSettings;
 use super::transcription::{Eval, Family, Problem};
@@ -156,17 +163,29 @@ struct Qp<'p, 'a> {
     lo: Vec<f64>,
     hi: Vec<f64>,
     n_slack: usize,
+    /// Whether the dynamics rows carry elastic slacks (else they are hard equalities).
+    elastic_dyn: bool,
+    /// Whether the torque and singularity rows carry elastic slacks.
+    elastic_ineq: bool,
 }
 
 impl<'p, 'a> Qp<'p, 'a> {
-    fn new(p: &'p Problem<'a>, z: &[f64], tr_rate_weight: f64) -> Self {
+    fn new(
+        p: &'p Problem<'a>,
+        z: &[f64],
+        tr_rate_weight: f64,
+        elastic_dyn: bool,
+        elastic_ineq: bool,
+    ) -> Self {
         let nv = p.nv();
         let (md, mt, ms) = (p.m_dyn(), p.m_tau(), p.m_sing());
+        let md_el = if elastic_dyn { md } else { 0 };
         let o_p = nv;
-        let o_m = o_p + md;
-        let o_t = o_m + md;
-        let o_s = o_t + mt / 2;
-        let nq = o_s + ms;
+        let o_m = o_p + md_el;
+        let o_t = o_m + md_el;
+        let (mt_el, ms_el) = if elastic_ineq { (mt, ms) } else { (0, 0) };
+        let o_s = o_t + mt_el / 2;
+        let nq = o_s + ms_el;
         let n_slack = nq - nv;
         let links = p.h_links();
         let m_eq = md + links.len();
@@ -174,14 +193,14 @@ impl<'p, 'a> Qp<'p, 'a> {
         let jac_pat = p.jac_pattern(z);
         let mut trip: Vec<(usize, usize)> = jac_pat.clone();
         // slack columns of the nonlinear rows
-        for r in 0..md {
+        for r in 0..md_el {
             trip.push((r, o_p + r));
             trip.push((r, o_m + r));
         }
-        for t in 0..mt {
+        for t in 0..mt_el {
             trip.push((md + t, o_t + t / 2));
         }
-        for s in 0..ms {
+        for s in 0..ms_el {
             trip.push((md + mt + s, o_s + s));
         }
         // linear linking rows h_{k+1} - h_k = 0 (after all nonlinear rows; zero cone)
@@ -218,7 +237,23 @@ impl<'p, 'a> Qp<'p, 'a> {
                 tr_scale[p.iu(k) + i] *= rate_w;
             }
         }
-        Qp { p, nv, m_eq, m_in, links, jac_pat, a, hp, scale, tr_scale, lo, hi, n_slack }
+        Qp {
+            p,
+            nv,
+            m_eq,
+            m_in,
+            links,
+            jac_pat,
+            a,
+            hp,
+            scale,
+            tr_scale,
+            lo,
+            hi,
+            n_slack,
+            elastic_dyn,
+            elastic_ineq,
+        }
     }
 
     /// Values of A in triplet order.
@@ -228,14 +263,12 @@ impl<'p, 'a> Qp<'p, 'a> {
         for (t, &(r, _)) in self.jac_pat.iter().enumerate() {
             v.push(if r < md { jac[t] } else { -jac[t] });
         }
-        for _ in 0..md {
+        for _ in 0..if self.elastic_dyn { md } else { 0 } {
             v.push(-1.0);
             v.push(1.0);
         }
-        for _ in 0..self.p.m_tau() {
-            v.push(-1.0);
-        }
-        for _ in 0..self.p.m_sing() {
+        let (mt_el, ms_el) = if self.elastic_ineq { (self.p.m_tau(), self.p.m_sing()) } else { (0, 0) };
+        for _ in 0..mt_el + ms_el {
             v.push(-1.0);
         }
         for _ in 0..self.links.len() {
@@ -363,7 +396,23 @@ pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
     let mut qp_ms = 0.0;
     let mut ipm = 0usize;
     let mut z = z0;
-    let qp = Qp::new(p, &z, s.tr_rate_weight);
+    let qp = Qp::new(p, &z, s.tr_rate_weight, true, true);
+    // the same QP with hard linearised dynamics (no elastic slacks: a smaller KKT system),
+    // tried first; the elastic QP is the fallback when it is infeasible
+    let qph = if s.qp_hard_dynamics { Some(Qp::new(p, &z, s.tr_rate_weight, false, true)) } else { None };
+    let mut solver_h: Option<DefaultSolver<f64>> = None;
+    if s.verbose {
+        for q in std::iter::once(&qp).chain(qph.as_ref()) {
+            eprintln!(
+                "qp layout: {} variables, {} rows, A nnz {}, P nnz {}",
+                q.a.n,
+                q.a.m,
+                q.a.rowval.len(),
+                q.hp.rowval.len()
+            );
+        }
+    }
+    let mut hard_ok = true;
     let nv = qp.nv;
     let m_nl = p.m_nl();
     let mut y = vec![0.0; m_nl];
@@ -383,7 +432,8 @@ pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
     let mut hist: Vec<(f64, f64)> = Vec::new();
 
     // Solve the QP for the current data; returns None on failure.
-    let solve_qp = |solver: &mut Option<DefaultSolver<f64>>,
+    let solve_qp = |qp: &Qp,
+                    solver: &mut Option<DefaultSolver<f64>>,
                     reused: &mut bool,
                     pnz: &[f64],
                     q: &[f64],
@@ -454,6 +504,7 @@ pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
         let hv = p.hessian_values(&z, &y, s.hess_damping, s.sing_curvature, &qp.scale);
         let pnz_raw = qp.hp.values(&hv);
         let anz = qp.a.values(&qp.a_values(&e.jac));
+        let hdata = qph.as_ref().map(|h| (h.hp.values(&hv), h.a.values(&h.a_values(&e.jac))));
         eval_ms += t0.elapsed().as_secs_f64() * 1e3;
         let (phi, vmax) = merit(p, e.f, &e.c, rho);
         let viol_sum = (phi - e.f) / rho;
@@ -462,11 +513,23 @@ pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
         let mut sol;
         let mut resolves = 0;
         loop {
-            let b = qp.b_vector(&e.c, &z, delta);
-            let q = qp.q_vector(&e.grad, rho);
-            let pnz: Vec<f64> = pnz_raw.iter().map(|v| v / rho).collect();
             iterations += 1;
-            sol = solve_qp(&mut solver, &mut reused, &pnz, &q, &anz, &b, rho, &mut qp_ms, &mut ipm);
+            sol = None;
+            if let (Some(h), Some((hp_raw, hanz)), true) = (qph.as_ref(), hdata.as_ref(), hard_ok) {
+                let b = h.b_vector(&e.c, &z, delta);
+                let q = h.q_vector(&e.grad, rho);
+                let pnz: Vec<f64> = hp_raw.iter().map(|v| v / rho).collect();
+                sol = solve_qp(h, &mut solver_h, &mut reused, &pnz, &q, hanz, &b, rho, &mut qp_ms, &mut ipm);
+                if sol.is_none() {
+                    hard_ok = false;
+                }
+            }
+            if sol.is_none() {
+                let b = qp.b_vector(&e.c, &z, delta);
+                let q = qp.q_vector(&e.grad, rho);
+                let pnz: Vec<f64> = pnz_raw.iter().map(|v| v / rho).collect();
+                sol = solve_qp(&qp, &mut solver, &mut reused, &pnz, &q, &anz, &b, rho, &mut qp_ms, &mut ipm);
+            }
             let Some(ref so) = sol else { break };
             let lin: f64 = so.x[nv..].iter().map(|v| v.max(0.0)).sum();
             if lin > s.tol_feas.max(0.5 * viol_sum)
@@ -543,14 +606,22 @@ pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
                 jd[r] += e.jac[t] * d[col];
             }
             let csoc: Vec<f64> = ct.iter().zip(&jd).map(|(a, b)| a - b).collect();
-            let b = qp.b_vector(&csoc, &z, delta);
-            let q = qp.q_vector(&e.grad, rho);
             eval_ms += t2.elapsed().as_secs_f64() * 1e3;
             iterations += 1;
-            let pnz: Vec<f64> = pnz_raw.iter().map(|v| v / rho).collect();
-            if let Some(s2) =
-                solve_qp(&mut solver, &mut reused, &pnz, &q, &anz, &b, rho, &mut qp_ms, &mut ipm)
-            {
+            let mut s2o = None;
+            if let (Some(h), Some((hp_raw, hanz)), true) = (qph.as_ref(), hdata.as_ref(), hard_ok) {
+                let b = h.b_vector(&csoc, &z, delta);
+                let q = h.q_vector(&e.grad, rho);
+                let pnz: Vec<f64> = hp_raw.iter().map(|v| v / rho).collect();
+                s2o = solve_qp(h, &mut solver_h, &mut reused, &pnz, &q, hanz, &b, rho, &mut qp_ms, &mut ipm);
+            }
+            if s2o.is_none() {
+                let b = qp.b_vector(&csoc, &z, delta);
+                let q = qp.q_vector(&e.grad, rho);
+                let pnz: Vec<f64> = pnz_raw.iter().map(|v| v / rho).collect();
+                s2o = solve_qp(&qp, &mut solver, &mut reused, &pnz, &q, &anz, &b, rho, &mut qp_ms, &mut ipm);
+            }
+            if let Some(s2) = s2o {
                 let t3 = Instant::now();
                 let mut z2: Vec<f64> = z.iter().zip(&s2.x[..nv]).map(|(a, b)| a + b).collect();
                 clip(&mut z2, &qp.lo, &qp.hi);
