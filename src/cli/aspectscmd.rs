@@ -205,27 +205,75 @@ fn parse_slice(s: &str, robot: &Robot) -> Result<Vec<(usize, f64)>> {
     Ok(out)
 }
 
+/// The two joints a grid-map picture draws (`picture_axes(..).ax`), with their ranges and
+/// periodicity: maps configurations to figure points.
+pub(super) struct MapView {
+    /// Joint index drawn along x.
+    pub j0: usize,
+    /// Joint index drawn along y.
+    pub j1: usize,
+    xr: (f64, f64),
+    yr: (f64, f64),
+    px: bool,
+    py: bool,
+}
+
+impl MapView {
+    /// The view of map axes `ax` (indices into `g.axes()`).
+    pub(super) fn new(g: &GridMap, ax: (usize, usize)) -> Self {
+        let (a0, a1) = ax;
+        let axes = g.axes();
+        MapView {
+            j0: axes[a0].joint,
+            j1: axes[a1].joint,
+            xr: axis_range(g, a0),
+            yr: axis_range(g, a1),
+            px: axes[a0].periodic,
+            py: axes[a1].periodic,
+        }
+    }
+
+    /// The figure point (rad) of configuration `q`, wrapped into the figure's ranges.
+    pub(super) fn point(&self, q: &[f64]) -> (f64, f64) {
+        (wrap_into(q[self.j0], self.xr, self.px), wrap_into(q[self.j1], self.yr, self.py))
+    }
+
+    /// A joint path as figure polylines, split where a periodic coordinate wraps.
+    pub(super) fn pieces<'a>(&self, qs: impl Iterator<Item = &'a [f64]>) -> Vec<Vec<(f64, f64)>> {
+        let pts: Vec<(f64, f64)> = qs.map(|q| (q[self.j0], q[self.j1])).collect();
+        wrap_pieces(&pts, self.xr, self.yr, self.px, self.py)
+    }
+}
+
+/// `v` mapped into the range `r` when periodic (period 2 pi), else unchanged.
+fn wrap_into(v: f64, r: (f64, f64), periodic: bool) -> f64 {
+    if periodic {
+        r.0 + (v - r.0).rem_euclid(2.0 * PI)
+    } else {
+        v
+    }
+}
+
 /// Split a polyline (map coordinates) where a periodic coordinate wraps, after mapping it into
 /// the figure's ranges.
-pub(super) fn wrap_pieces(
+fn wrap_pieces(
     pts: &[(f64, f64)],
     xr: (f64, f64),
     yr: (f64, f64),
     px: bool,
     py: bool,
 ) -> Vec<Vec<(f64, f64)>> {
-    let wrap = |v: f64, r: (f64, f64), p: bool| if p { r.0 + (v - r.0).rem_euclid(2.0 * PI) } else { v };
     let mut pieces: Vec<Vec<(f64, f64)>> = vec![Vec::new()];
     let mut prev: Option<(f64, f64)> = None;
     for &(x, y) in pts {
-        let w = (wrap(x, xr, px), wrap(y, yr, py));
+        let w = (wrap_into(x, xr, px), wrap_into(y, yr, py));
         if let Some(p) = prev {
             // Densify so the wrap point is found within a small step.
             let steps = (((x - p.0).abs().max((y - p.1).abs())) / 0.02).ceil().max(1.0) as usize;
             for s in 1..=steps {
                 let t = s as f64 / steps as f64;
                 let (xx, yy) = (p.0 + t * (x - p.0), p.1 + t * (y - p.1));
-                let ww = (wrap(xx, xr, px), wrap(yy, yr, py));
+                let ww = (wrap_into(xx, xr, px), wrap_into(yy, yr, py));
                 let last = *pieces.last().unwrap().last().unwrap();
                 if (ww.0 - last.0).abs() > PI || (ww.1 - last.1).abs() > PI {
                     pieces.push(Vec::new());
@@ -645,16 +693,9 @@ pub fn connect_cmd(a: ConnectArgs) -> Result<ExitCode> {
             _ => bail!("--png needs the grid sampler (or --scene)"),
         };
         let pic = picture_axes(g, None, Some(&q0))?;
-        let (a0, a1) = pic.ax;
-        let (j0, j1) = (g.axes()[a0].joint, g.axes()[a1].joint);
-        let (xr, yr) = (axis_range(g, a0), axis_range(g, a1));
-        let (px, py) = (g.axes()[a0].periodic, g.axes()[a1].periodic);
-        let wrap1 = |x: f64, y: f64| {
-            let w = wrap_pieces(&[(x, y), (x, y)], xr, yr, px, py);
-            w.first().and_then(|p| p.first().copied()).unwrap_or((x, y))
-        };
+        let view = MapView::new(g, pic.ax);
         let start_iks = sols.iter().position(|s| s.q.iter().zip(&q0).all(|(x, y)| (x - y).abs() < 1e-6));
-        let (x0, y0) = wrap1(q0[j0], q0[j1]);
+        let (x0, y0) = view.point(&q0);
         let label = match start_iks {
             Some(i) => format!("q0 = {}", i + 1),
             None => "q0".into(),
@@ -667,7 +708,7 @@ pub fn connect_cmd(a: ConnectArgs) -> Result<ExitCode> {
             let loc_s = map.locate(&s.q)?;
             let same = l0.component().is_some() && loc_s.component() == l0.component();
             let tag = if matches!(loc_s, Location::Collision { .. }) { " (in collision)" } else { "" };
-            let (x, y) = wrap1(s.q[j0], s.q[j1]);
+            let (x, y) = view.point(&s.q);
             // Copies that differ only in other joints coincide in the picture: one marker.
             if let Some(m) = markers.iter_mut().find(|m| (m.x - x).abs() < 1e-6 && (m.y - y).abs() < 1e-6) {
                 m.label.push_str(&format!(",{}{tag}", i + 1));
@@ -679,12 +720,9 @@ pub fn connect_cmd(a: ConnectArgs) -> Result<ExitCode> {
         let paths: Vec<Polyline> = results
             .iter()
             .filter(|(_, p)| p.waypoints.len() >= 2 && p.length > 1e-6)
-            .map(|(i, p)| {
-                let pts: Vec<(f64, f64)> = p.waypoints.iter().map(|w| (w[j0], w[j1])).collect();
-                Polyline {
-                    pieces: wrap_pieces(&pts, xr, yr, px, py),
-                    label: format!("path q0 -> IKS {} ({:.2} rad)", i + 1, p.length),
-                }
+            .map(|(i, p)| Polyline {
+                pieces: view.pieces(p.waypoints.iter().map(|w| w.as_slice())),
+                label: format!("path q0 -> IKS {} ({:.2} rad)", i + 1, p.length),
             })
             .collect();
         draw_map(g, &pic, png, &robot, &pic_settings, markers, paths, " with IKS")?;

@@ -541,26 +541,19 @@ fn path_on_map(
     s: &OcpSettings,
     png: &Path,
 ) -> Result<()> {
-    use super::aspectscmd::{axis_range, draw_map, picture_axes, wrap_pieces};
+    use super::aspectscmd::{draw_map, picture_axes, MapView};
     use cuspidal::plot::figures::{Marker, Polyline};
     let pic = picture_axes(g, None, Some(&best.q0))?;
-    let (a0, a1) = pic.ax;
-    let (j0, j1) = (g.axes()[a0].joint, g.axes()[a1].joint);
-    let (xr, yr) = (axis_range(g, a0), axis_range(g, a1));
-    let (px, py) = (g.axes()[a0].periodic, g.axes()[a1].periodic);
-    let wrap1 = |x: f64, y: f64| {
-        let w = wrap_pieces(&[(x, y), (x, y)], xr, yr, px, py);
-        w.first().and_then(|p| p.first().copied()).unwrap_or((x, y))
-    };
-    let (x0, y0) = wrap1(best.q0[j0], best.q0[j1]);
-    let (x1, y1) = wrap1(best.qt[j0], best.qt[j1]);
+    let view = MapView::new(g, pic.ax);
+    let (x0, y0) = view.point(&best.q0);
+    let (x1, y1) = view.point(&best.qt);
     let markers = vec![
         Marker { x: x0, y: y0, label: "q0".into(), filled: true },
         Marker { x: x1, y: y1, label: "qT".into(), filled: true },
     ];
-    let pts: Vec<(f64, f64)> = traj.resample(robot, 10).iter().map(|sm| (sm.q[j0], sm.q[j1])).collect();
+    let samples = traj.resample(robot, 10);
     let paths = vec![Polyline {
-        pieces: wrap_pieces(&pts, xr, yr, px, py),
+        pieces: view.pieces(samples.iter().map(|sm| &sm.q[..])),
         label: format!("time-optimal path, T = {:.4} s", traj.duration()),
     }];
     let settings = aspects::AspectSettings { eps: s.eps, ..aspects::AspectSettings::default() };
