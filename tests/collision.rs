@@ -151,3 +151,106 @@ fn thin_plate_is_not_tunnelled() {
     assert!(tested > 50, "only {tested} free segments");
     assert!(fixed_step_missed > 0, "every fixed step saw the plate: the test would not show tunnelling");
 }
+
+fn block_scene(r: &Robot) -> CollisionModel {
+    let path = format!("{}/experiments/scenes/nonorth3r_block.toml", env!("CARGO_MANIFEST_DIR"));
+    let scene = Scene::load(std::path::Path::new(&path)).unwrap();
+    CollisionModel::new(r, Some(&scene)).unwrap()
+}
+
+/// A ball of radius 0.06 m centred on the tool point of the straight line's midpoint
+/// between `qa` and `qb` (the last capsule covers the tool point).
+fn ball_on_the_way(r: &Robot, qa: &[f64], qb: &[f64]) -> CollisionModel {
+    let mid: Vec<f64> = qa.iter().zip(qb).map(|(a, b)| 0.5 * (a + b)).collect();
+    let p = kinematics::fk(r, &mid).pos;
+    let text = format!(
+        "margin = 0.005\n[[obstacles]]\nname = \"ball\"\nshape = \"sphere\"\nradius = 0.06\nxyz = [{}, {}, {}]\n",
+        p.x, p.y, p.z
+    );
+    CollisionModel::new(r, Some(&Scene::parse(&text, "ball.toml").unwrap())).unwrap()
+}
+
+const QA: [f64; 3] = [0.3, 1.0, 2.0];
+const QB: [f64; 3] = [0.3, 1.6, 2.0];
+
+/// The collision rows' Jacobian (distance gradients through the node states and, at the
+/// interior points, through the exact cubic of `(x_k, u_k, h_k)`) agrees with central finite
+/// differences (step 1e-6, tolerance 1e-5 + 1e-4 |value|) on the active rows of the
+/// straight-line guess, which passes through the ball.
+#[test]
+fn ocp_collision_rows_match_finite_differences() {
+    use cuspidal::ocp::{self, OcpSettings};
+    let r = robot::load("nonorth3r").unwrap();
+    let cm = ball_on_the_way(&r, &QA, &QB);
+    let s = OcpSettings::default();
+    let (p, z) = ocp::build_with_collision(&r, &QA, &QB, None, &s, Some(&cm));
+    assert!(p.m_coll() > 0);
+    let e = p.eval(&z);
+    let pat = p.jac_pattern(&z);
+    let act = p.collision.unwrap().activation - p.collision.unwrap().d_min;
+    let rows: Vec<usize> = (0..p.m_nl())
+        .filter(|&r| p.collision_row(r).is_some() && e.c[r] < act - 0.02)
+        .step_by(3)
+        .take(12)
+        .collect();
+    assert!(rows.len() >= 4, "too few active rows: {}", rows.len());
+    assert!(rows.iter().any(|&r| p.collision_row(r).unwrap().2 > 0), "no interior-point row");
+    let mut cols: Vec<usize> = pat.iter().filter(|(r, _)| rows.contains(r)).map(|&(_, c)| c).collect();
+    cols.sort_unstable();
+    cols.dedup();
+    let d = 1e-6;
+    let mut checked = 0;
+    for &col in &cols {
+        let mut zp = z.clone();
+        zp[col] += d;
+        let mut zm = z.clone();
+        zm[col] -= d;
+        let (_, cp) = p.constraints(&zp);
+        let (_, cm_) = p.constraints(&zm);
+        for &row in &rows {
+            let fd = (cp[row] - cm_[row]) / (2.0 * d);
+            let an: f64 =
+                pat.iter().zip(&e.jac).filter(|((r, c), _)| *r == row && *c == col).map(|(_, v)| v).sum();
+            assert!((fd - an).abs() <= 1e-5 + 1e-4 * an.abs(), "row {row} col {col}: fd {fd} analytic {an}");
+            checked += 1;
+        }
+    }
+    assert!(checked > 20);
+}
+
+/// The straight line from QA to QB moves the tool through the ball: without collision rows
+/// the optimal trajectory collides (the check names the ball); with them the OCP is `optimal`
+/// and collision-free at and between the verification substeps.
+#[test]
+fn ocp_with_collision_rows_goes_around_the_ball() {
+    use cuspidal::ocp::{self, Connection, OcpSettings, OcpStatus};
+    let r = robot::load("nonorth3r").unwrap();
+    let cm = ball_on_the_way(&r, &QA, &QB);
+    assert!(cm.is_free(&QA) && cm.is_free(&QB));
+    let s = OcpSettings::default();
+    let plain = ocp::solve_pair(&r, &QA, &QB, Connection::Straight, &s).unwrap();
+    assert_eq!(plain.status, OcpStatus::Optimal);
+    let c = ocp::collision::verify_collision(&cm, &plain.trajectory.unwrap().resample(&r, s.verify_substeps));
+    assert!(!c.passed && c.blocking_pair.unwrap().contains("ball"));
+    let res = ocp::solve_pair_with_collision(&r, &QA, &QB, Connection::Straight, &s, Some(&cm)).unwrap();
+    assert_eq!(res.status, OcpStatus::Optimal, "{:?} {:?}", res.violated, res.collision);
+    let c = res.collision.as_ref().unwrap();
+    assert!(c.passed && c.min_distance > cm.margin, "{c:?}");
+    assert!(res.t.unwrap() >= plain.t.unwrap() - 1e-6);
+}
+
+/// A goal inside the ball (q_a1 of the collision_amc scenario) is `infeasible` before any
+/// solve, and the boundary violation names the pair and the node N.
+#[test]
+fn ocp_goal_in_collision_is_infeasible_naming_the_pair() {
+    use cuspidal::ocp::{self, Connection, Family, OcpSettings, OcpStatus};
+    let r = robot::load("nonorth3r").unwrap();
+    let cm = block_scene(&r);
+    let s = OcpSettings::default();
+    let (qb1, qa1) = ([0.3, 5.083185, 1.9], [0.627529, 1.012616, 2.602793]);
+    let res = ocp::solve_pair_with_collision(&r, &qb1, &qa1, Connection::Straight, &s, Some(&cm)).unwrap();
+    assert_eq!(res.status, OcpStatus::Infeasible);
+    let b = res.boundary.iter().find(|b| b.family == Family::Collision).unwrap();
+    assert_eq!(b.node, s.nodes);
+    assert!(b.pair.as_deref().unwrap().contains("ball"), "{b:?}");
+}

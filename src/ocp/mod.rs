@@ -33,7 +33,9 @@ pub mod verify;
 
 pub use settings::{OcpSettings, SettingsError};
 pub use sqp::{SqpStatus, Violated};
-pub use transcription::{BoundaryViolation, Family, Problem};
+pub use transcription::{BoundaryViolation, CollisionRows, Family, Problem};
+
+use crate::collision::CollisionModel;
 pub use verify::{Sample, Trajectory, Verification};
 
 use serde::Serialize;
@@ -162,6 +164,10 @@ pub struct OcpResult {
     pub trajectory: Option<Trajectory>,
     /// Whether one clarabel solver object was reused for every QP.
     pub qp_solver_reused: bool,
+    /// Collision check of the final iterate at and between the verification substeps (only
+    /// with a collision model, see [`solve_pair_with_collision`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub collision: Option<collision::CollisionCheck>,
 }
 
 impl OcpResult {
@@ -182,6 +188,7 @@ impl OcpResult {
             verification: None,
             trajectory: None,
             qp_solver_reused: true,
+            collision: None,
         }
     }
 }
@@ -215,7 +222,29 @@ pub fn build<'a>(
     path: Option<&[Vec<f64>]>,
     s: &OcpSettings,
 ) -> (Problem<'a>, Vec<f64>) {
+    build_with_collision(robot, q0, qt, path, s, None)
+}
+
+/// [`build`] with the collision rows of `cm` (see [`transcription::CollisionRows`]; bound
+/// `max(collision_d_min, margin + 1e-3)`, activation `collision_activation`).
+pub fn build_with_collision<'a>(
+    robot: &'a crate::robot::Robot,
+    q0: &[f64],
+    qt: &[f64],
+    path: Option<&[Vec<f64>]>,
+    s: &OcpSettings,
+    cm: Option<&'a CollisionModel>,
+) -> (Problem<'a>, Vec<f64>) {
     let mut p = Problem::new(robot, q0, qt, s.nodes, s.interior_points, s.eps, s.k_jerk, s.h_min, s.h_max);
+    if let Some(model) = cm {
+        let d_min = s.collision_d_min.max(model.margin + 1e-3);
+        p = p.with_collision(CollisionRows {
+            model,
+            d_min,
+            activation: s.collision_activation.max(d_min + 1e-3),
+            interior: s.collision_interior,
+        });
+    }
     let straight = [q0.to_vec(), qt.to_vec()];
     let poly: &[Vec<f64>] = path.unwrap_or(&straight);
     let z0 = guess::initial_guess(&p, poly);
@@ -238,6 +267,23 @@ pub fn solve_pair(
     conn: Connection<'_>,
     s: &OcpSettings,
 ) -> Result<OcpResult, OcpError> {
+    solve_pair_with_collision(robot, q0, qt, conn, s, None)
+}
+
+/// [`solve_pair`] with collision bodies: the signed-distance rows `d(q) >= d_min` of every pair
+/// of `cm` at the nodes (and interior points) enter the SQP, a boundary configuration closer
+/// than `d_min` is `infeasible` (the [`BoundaryViolation`] names the pair), an SQP that stops
+/// at a local minimiser of the violation reports the blocking pairs and nodes in `violated`,
+/// and `optimal` additionally requires [`collision::verify_collision`] to pass at and between
+/// the verification substeps (else `verification_failed`, with `collision` saying where).
+pub fn solve_pair_with_collision(
+    robot: &crate::robot::Robot,
+    q0: &[f64],
+    qt: &[f64],
+    conn: Connection<'_>,
+    s: &OcpSettings,
+    cm: Option<&CollisionModel>,
+) -> Result<OcpResult, OcpError> {
     s.validate()?;
     check_q(robot, q0, "q0")?;
     check_q(robot, qt, "qT")?;
@@ -258,7 +304,7 @@ pub fn solve_pair(
         Connection::Straight => None,
     };
     let t0 = Instant::now();
-    let (p, z0) = build(robot, q0, qt, path, s);
+    let (p, z0) = build_with_collision(robot, q0, qt, path, s, cm);
     let t_guess = p.h(&z0) * p.nint as f64;
     let boundary = p.check_boundary();
     if !boundary.is_empty() {
@@ -271,8 +317,10 @@ pub fn solve_pair(
     let out = sqp::solve(&p, z0, s);
     let traj = Trajectory::from_z(&p, &out.z);
     let ver = verify::verify(&p, &traj, s);
+    let coll = cm.map(|m| collision::verify_collision(m, &traj.resample(robot, s.verify_substeps)));
+    let coll_ok = coll.as_ref().is_none_or(|c| c.passed);
     let status = match out.status {
-        SqpStatus::Optimal if ver.passed => OcpStatus::Optimal,
+        SqpStatus::Optimal if ver.passed && coll_ok => OcpStatus::Optimal,
         SqpStatus::Optimal => OcpStatus::VerificationFailed,
         SqpStatus::Infeasible => OcpStatus::Infeasible,
         SqpStatus::MaxIter => OcpStatus::MaxIter,
@@ -294,5 +342,6 @@ pub fn solve_pair(
         verification: Some(ver),
         trajectory: Some(traj),
         qp_solver_reused: out.solver_reused,
+        collision: coll,
     })
 }

@@ -48,6 +48,18 @@ pub struct OcpSettings {
     pub h_min: f64,
     /// Upper bound on the interval length h (s). Default 1.0 (T <= N s).
     pub h_max: f64,
+    /// Smallest admitted signed distance of every collision pair (m) at the nodes (and with
+    /// `collision_interior` the interior points); used only when the OCP is given a collision
+    /// model. The bound used is `max(collision_d_min, scene margin + 1e-3)`, so that the
+    /// constrained points are strictly free. Default 0.01 (1 cm: room for the chord between the
+    /// constrained points, which the verification checks at every substep).
+    pub collision_d_min: f64,
+    /// Pairs closer than this distance (m) at a point enter the QP linearised; farther pairs
+    /// have constant rows. Must exceed the bound above. Default 0.1 (a trust-region step of the
+    /// 3R examples moves a link point by a few cm).
+    pub collision_activation: f64,
+    /// Also impose the collision rows at the `interior_points` of every interval. Default true.
+    pub collision_interior: bool,
     // --- SQP ---
     /// Feasibility tolerance: largest scaled constraint violation accepted at `optimal`
     /// (dynamics rows in rad, rad/s / qd_max, rad/s^2 / qdd_max; torques / tau_max;
@@ -141,6 +153,9 @@ impl Default for OcpSettings {
             interior_points: 3,
             h_min: 1e-4,
             h_max: 1.0,
+            collision_d_min: 0.01,
+            collision_activation: 0.1,
+            collision_interior: true,
             tol_feas: 1e-7,
             tol_opt: 1e-7,
             tol_step: 1e-9,
@@ -208,6 +223,16 @@ impl OcpSettings {
         pos("h_max", self.h_max)?;
         if self.h_max <= self.h_min {
             return bad("h_max", self.h_max, "must exceed h_min");
+        }
+        if !(self.collision_d_min >= 0.0 && self.collision_d_min.is_finite()) {
+            return bad("collision_d_min", self.collision_d_min, "must be >= 0 and finite");
+        }
+        if !(self.collision_activation > self.collision_d_min && self.collision_activation.is_finite()) {
+            return bad(
+                "collision_activation",
+                self.collision_activation,
+                "must exceed collision_d_min and be finite",
+            );
         }
         pos("tol_feas", self.tol_feas)?;
         pos("tol_opt", self.tol_opt)?;

@@ -71,6 +71,10 @@ pub struct Violated {
     /// Nodes (torque, singularity at nodes) or intervals (dynamics, interior singularity
     /// points) where it is violated, sorted, unique.
     pub nodes: Vec<usize>,
+    /// For the collision family: the blocking pairs (e.g. ``link 1 capsule 0 / obstacle
+    /// `ball` ``), sorted, unique; empty for the other families.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub pairs: Vec<String>,
 }
 
 /// Result of [`solve`].
@@ -178,7 +182,7 @@ impl<'p, 'a> Qp<'p, 'a> {
         elastic_ineq: bool,
     ) -> Self {
         let nv = p.nv();
-        let (md, mt, ms) = (p.m_dyn(), p.m_tau(), p.m_sing());
+        let (md, mt, ms) = (p.m_dyn(), p.m_tau(), p.m_single());
         let md_el = if elastic_dyn { md } else { 0 };
         let o_p = nv;
         let o_m = o_p + md_el;
@@ -267,7 +271,7 @@ impl<'p, 'a> Qp<'p, 'a> {
             v.push(-1.0);
             v.push(1.0);
         }
-        let (mt_el, ms_el) = if self.elastic_ineq { (self.p.m_tau(), self.p.m_sing()) } else { (0, 0) };
+        let (mt_el, ms_el) = if self.elastic_ineq { (self.p.m_tau(), self.p.m_single()) } else { (0, 0) };
         for _ in 0..mt_el + ms_el {
             v.push(-1.0);
         }
@@ -324,9 +328,9 @@ impl<'p, 'a> Qp<'p, 'a> {
         let nl = self.links.len();
         vec![
             ZeroConeT(md),
-            NonnegativeConeT(self.p.m_tau() + self.p.m_sing()),
+            NonnegativeConeT(self.p.m_tau() + self.p.m_single()),
             ZeroConeT(nl),
-            NonnegativeConeT(self.m_in - self.p.m_tau() - self.p.m_sing()),
+            NonnegativeConeT(self.m_in - self.p.m_tau() - self.p.m_single()),
         ]
     }
 }
@@ -366,7 +370,13 @@ pub fn violated_families(p: &Problem, c: &[f64], tol: f64) -> Vec<Violated> {
         let e = match out.iter_mut().find(|e| e.family == fam) {
             Some(e) => e,
             None => {
-                out.push(Violated { family: fam, max_violation: 0.0, rows: 0, nodes: Vec::new() });
+                out.push(Violated {
+                    family: fam,
+                    max_violation: 0.0,
+                    rows: 0,
+                    nodes: Vec::new(),
+                    pairs: Vec::new(),
+                });
                 out.last_mut().unwrap()
             }
         };
@@ -375,9 +385,16 @@ pub fn violated_families(p: &Problem, c: &[f64], tol: f64) -> Vec<Violated> {
         if !e.nodes.contains(&k) {
             e.nodes.push(k);
         }
+        if let (Some((pair, _, _)), Some(cr)) = (p.collision_row(r), &p.collision) {
+            let name = cr.model.pair_name(pair);
+            if !e.pairs.contains(&name) {
+                e.pairs.push(name);
+            }
+        }
     }
     for e in &mut out {
         e.nodes.sort_unstable();
+        e.pairs.sort_unstable();
     }
     out.sort_by_key(|e| e.family);
     out
@@ -506,7 +523,15 @@ pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
         let anz = qp.a.values(&qp.a_values(&e.jac));
         let hdata = qph.as_ref().map(|h| (h.hp.values(&hv), h.a.values(&h.a_values(&e.jac))));
         eval_ms += t0.elapsed().as_secs_f64() * 1e3;
-        let (phi, vmax) = merit(p, e.f, &e.c, rho);
+        let (_, vmax) = merit(p, e.f, &e.c, rho);
+        // a feasible iterate needs no more than `rho > |y|_inf` (exact l1 penalty): lower an
+        // inflated penalty (raised while a large violation could not be halved within the trust
+        // region), else the QP's slack noise (~ qp_tol * rho) swamps the predicted decrease
+        if vmax <= s.tol_feas && rho > s.rho_init {
+            let ymax = y.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            rho = rho.min((10.0 * ymax).max(s.rho_init));
+        }
+        let (phi, _) = merit(p, e.f, &e.c, rho);
         let viol_sum = (phi - e.f) / rho;
 
         // QP with penalty steering

@@ -28,6 +28,7 @@
 //! The boundary nodes' torque and singularity values are constants; [`Problem::check_boundary`]
 //! reports them before a solve.
 
+use crate::collision::CollisionModel;
 use crate::dynamics;
 use crate::kinematics;
 use crate::robot::{Robot, MAX_JOINTS};
@@ -66,6 +67,39 @@ pub enum Family {
     Torque,
     /// Singularity constraint `s det(D J) >= eps`.
     Singularity,
+    /// Signed distance of a collision pair `d(q) >= d_min` (see [`CollisionRows`]).
+    Collision,
+}
+
+/// The collision constraint family of a [`Problem`]: for every collision pair of `model` and
+/// every constrained point (the interior nodes, then with `interior` the singularity interior
+/// points of every interval), the row `min(d(q), activation) - d_min >= 0` (m) with the signed
+/// distance `d` and its gradient `n . (J_p,b - J_p,a)` from
+/// [`CollisionModel::distance_gradient`]. Rows are reserved for every pair at every point, so
+/// the Jacobian pattern is fixed; a pair farther than `activation` has the constant value
+/// `activation - d_min > 0` and zero gradient (the value is continuous at the switch).
+#[derive(Clone, Copy)]
+pub struct CollisionRows<'a> {
+    /// Bodies, obstacles and pairs.
+    pub model: &'a CollisionModel,
+    /// Smallest admitted distance (m).
+    pub d_min: f64,
+    /// Pairs closer than this distance (m) are linearised; must exceed `d_min`.
+    pub activation: f64,
+    /// Also constrain the interior points of every interval (those of the singularity rows).
+    pub interior: bool,
+}
+
+impl std::fmt::Debug for CollisionRows<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("CollisionRows")
+            .field("scene", &self.model.scene_name)
+            .field("pairs", &self.model.pairs.len())
+            .field("d_min", &self.d_min)
+            .field("activation", &self.activation)
+            .field("interior", &self.interior)
+            .finish()
+    }
 }
 
 /// Values of objective, gradient, constraints and Jacobian at one point.
@@ -121,6 +155,8 @@ pub struct Problem<'a> {
     pub h_max: f64,
     /// Reference interval length for the scaling of h (s).
     pub h_ref: f64,
+    /// Collision rows (none by default; see [`Problem::with_collision`]).
+    pub collision: Option<CollisionRows<'a>>,
 }
 
 /// Scaled constraint value and family of a boundary node that cannot change in the solve.
@@ -132,8 +168,11 @@ pub struct BoundaryViolation {
     pub node: usize,
     /// Joint for torque violations.
     pub joint: Option<usize>,
-    /// Amount of violation (N m for torque, det(D J) units for singularity).
+    /// Amount of violation (N m for torque, det(D J) units for singularity, m for collision).
     pub amount: f64,
+    /// The collision pair, e.g. ``link 1 capsule 0 / obstacle `ball` `` (collision only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pair: Option<String>,
 }
 
 impl<'a> Problem<'a> {
@@ -170,6 +209,7 @@ impl<'a> Problem<'a> {
             h_min,
             h_max,
             h_ref: 0.02,
+            collision: None,
         };
         for (i, j) in robot.joints.iter().enumerate() {
             p.q0[i] = q0[i];
@@ -190,6 +230,12 @@ impl<'a> Problem<'a> {
         let d0 = kinematics::scaled_det(robot, q0);
         p.sign = if d0 < 0.0 { -1.0 } else { 1.0 };
         p
+    }
+
+    /// Add the collision rows of `rows` (see [`CollisionRows`]).
+    pub fn with_collision(mut self, rows: CollisionRows<'a>) -> Self {
+        self.collision = Some(rows);
+        self
     }
 
     /// State size `3n`.
@@ -255,10 +301,63 @@ impl<'a> Problem<'a> {
         (self.nint - 1) + self.nint * self.m_int
     }
 
+    /// Points constrained by the collision rows: `N - 1` nodes, plus `N m` interior points
+    /// when [`CollisionRows::interior`].
+    #[inline]
+    pub fn coll_points(&self) -> usize {
+        match &self.collision {
+            None => 0,
+            Some(c) => (self.nint - 1) + if c.interior { self.nint * self.m_int } else { 0 },
+        }
+    }
+
+    /// Number of collision pairs (0 without collision rows).
+    #[inline]
+    pub fn coll_pairs(&self) -> usize {
+        self.collision.as_ref().map_or(0, |c| c.model.pairs.len())
+    }
+
+    /// Number of collision rows: pairs times constrained points.
+    #[inline]
+    pub fn m_coll(&self) -> usize {
+        self.coll_points() * self.coll_pairs()
+    }
+
+    /// Number of single inequality rows after the torque pairs (singularity and collision),
+    /// each with its own elastic slack in the SQP.
+    #[inline]
+    pub fn m_single(&self) -> usize {
+        self.m_sing() + self.m_coll()
+    }
+
     /// Total number of nonlinear rows.
     #[inline]
     pub fn m_nl(&self) -> usize {
-        self.m_dyn() + self.m_tau() + self.m_sing()
+        self.m_dyn() + self.m_tau() + self.m_sing() + self.m_coll()
+    }
+
+    /// For a collision row `r`: `(pair, k, j)` with `j = 0` at node `k` and `j = 1..m` at
+    /// interior point `j` of interval `k`; `None` for other rows.
+    pub fn collision_row(&self, r: usize) -> Option<(usize, usize, usize)> {
+        let r0 = self.m_dyn() + self.m_tau() + self.m_sing();
+        let np = self.coll_pairs();
+        if r < r0 || r >= self.m_nl() || np == 0 {
+            return None;
+        }
+        let (pt, pair) = ((r - r0) / np, (r - r0) % np);
+        let (k, j) = self.coll_point(pt);
+        Some((pair, k, j))
+    }
+
+    /// Collision point index -> `(k, j)` (see [`Problem::collision_row`]).
+    #[inline]
+    fn coll_point(&self, pt: usize) -> (usize, usize) {
+        if pt < self.nint - 1 {
+            (pt + 1, 0)
+        } else {
+            let t = pt - (self.nint - 1);
+            (t / self.m_int, t % self.m_int + 1)
+        }
     }
 
     /// Family of nonlinear row `r`.
@@ -267,8 +366,10 @@ impl<'a> Problem<'a> {
             Family::Dynamics
         } else if r < self.m_dyn() + self.m_tau() {
             Family::Torque
-        } else {
+        } else if r < self.m_dyn() + self.m_tau() + self.m_sing() {
             Family::Singularity
+        } else {
+            Family::Collision
         }
     }
 
@@ -277,6 +378,9 @@ impl<'a> Problem<'a> {
     /// node and `j = 1..m` at interior point `j` of interval `k`.
     pub fn row_location(&self, r: usize) -> (Family, usize, usize) {
         let (md, mt) = (self.m_dyn(), self.m_tau());
+        if let Some((_, k, j)) = self.collision_row(r) {
+            return (Family::Collision, k, j);
+        }
         if r < md {
             (Family::Dynamics, r / self.nx(), r % self.nx())
         } else if r < md + mt {
@@ -391,12 +495,37 @@ impl<'a> Problem<'a> {
             for i in 0..self.n {
                 let a = tau[i].abs() - self.tau_max[i];
                 if a > 0.0 {
-                    out.push(BoundaryViolation { family: Family::Torque, node, joint: Some(i), amount: a });
+                    out.push(BoundaryViolation {
+                        family: Family::Torque,
+                        node,
+                        joint: Some(i),
+                        amount: a,
+                        pair: None,
+                    });
                 }
             }
             let g = self.sign * kinematics::scaled_det(self.robot, &q[..self.n]) - self.eps;
             if g < 0.0 {
-                out.push(BoundaryViolation { family: Family::Singularity, node, joint: None, amount: -g });
+                out.push(BoundaryViolation {
+                    family: Family::Singularity,
+                    node,
+                    joint: None,
+                    amount: -g,
+                    pair: None,
+                });
+            }
+            if let Some(cr) = &self.collision {
+                for (p, d, _) in self.pair_distances(cr, &q[..self.n]) {
+                    if d < cr.d_min {
+                        out.push(BoundaryViolation {
+                            family: Family::Collision,
+                            node,
+                            joint: None,
+                            amount: cr.d_min - d,
+                            pair: Some(cr.model.pair_name(p)),
+                        });
+                    }
+                }
             }
         }
         out
@@ -413,6 +542,78 @@ impl<'a> Problem<'a> {
         self.torque_rows(z, c, &mut push);
         self.singularity_node_rows(z, c, &mut push);
         self.singularity_interior_rows(z, c, &mut push);
+        self.collision_rows(z, c, &mut push);
+    }
+
+    /// Every pair with `(pair, distance, gradient)` whose signed distance at `q` is below the
+    /// activation distance (m, m/rad). A pair whose witness normal is undefined (capsule axes
+    /// intersecting: deep penetration) gets its exact distance 0 and a zero gradient.
+    fn pair_distances(&self, cr: &CollisionRows<'_>, q: &[f64]) -> Vec<(usize, f64, [f64; MAX_JOINTS])> {
+        let kin = kinematics::forward(cr.model.robot(), q);
+        let placed = cr.model.place(&kin);
+        let mut out = Vec::new();
+        for p in 0..cr.model.pairs.len() {
+            match cr.model.pair_contact(p, &placed, cr.activation) {
+                Some(c) => out.push((p, c.distance, cr.model.distance_gradient(q, &c))),
+                None => {
+                    if cr.model.pair_distance(p, &placed) <= 0.0 {
+                        out.push((p, 0.0, [0.0; MAX_JOINTS]));
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// Collision rows (last [`Problem::m_coll`] rows): point-major, pair-minor; see
+    /// [`CollisionRows`]. At an interior point the configuration is the exact cubic of
+    /// `(x_k, u_k, h_k)` and the chain rule is that of the interior singularity rows.
+    fn collision_rows(&self, z: &[f64], c: &mut [f64], push: &mut impl FnMut(usize, usize, f64)) {
+        let Some(cr) = self.collision else { return };
+        let n = self.n;
+        let np = cr.model.pairs.len();
+        let r0 = self.m_dyn() + self.m_tau() + self.m_sing();
+        let mut val = vec![0.0; np];
+        let mut grad = vec![[0.0; MAX_JOINTS]; np];
+        for pt in 0..self.coll_points() {
+            let (k, jp) = self.coll_point(pt);
+            let x = self.state(z, k);
+            let u = self.input(z, k.min(self.nint - 1));
+            let (th, t) = if jp == 0 { (0.0, 0.0) } else { (self.theta(jp), self.theta(jp) * z[self.ih(k)]) };
+            let xs = if jp == 0 { x } else { propagate(n, &x, u, t) };
+            val.iter_mut().for_each(|v| *v = cr.activation - cr.d_min);
+            grad.iter_mut().for_each(|g| *g = [0.0; MAX_JOINTS]);
+            for (p, d, g) in self.pair_distances(&cr, &xs[..n]) {
+                val[p] = d.min(cr.activation) - cr.d_min;
+                grad[p] = g;
+            }
+            for p in 0..np {
+                let r = r0 + pt * np + p;
+                c[r] = val[p];
+                let g = &grad[p];
+                if jp == 0 {
+                    let b = self.ix(k).unwrap();
+                    for j in 0..n {
+                        push(r, b + j, g[j]);
+                    }
+                    continue;
+                }
+                if let Some(b) = self.ix(k) {
+                    let coef = [1.0, t, t * t / 2.0];
+                    for (blk, cf) in coef.iter().enumerate() {
+                        for i in 0..n {
+                            push(r, b + blk * n + i, g[i] * cf);
+                        }
+                    }
+                }
+                let bu = self.iu(k);
+                for i in 0..n {
+                    push(r, bu + i, g[i] * t * t * t / 6.0);
+                }
+                let dh: f64 = (0..n).map(|i| g[i] * th * xs[n + i]).sum();
+                push(r, self.ih(k), dh);
+            }
+        }
     }
 
     /// Dynamics (shooting defects), rows `0..m_dyn`.
@@ -692,39 +893,120 @@ impl<'a> Problem<'a> {
                     continue;
                 }
                 let th = self.theta(jp);
-                let t = th * h;
-                let xs = propagate(n, &x, u, t);
+                let xs = propagate(n, &x, u, th * h);
                 let hd = self.det_hessian(&xs[..n]);
                 let (_, g) = kinematics::scaled_det_gradient(self.robot, &xs[..n]);
-                // M: local Jacobian of q(t) (n x nb)
-                let mut m = DMatrix::<f64>::zeros(n, nb);
-                for i in 0..n {
-                    m[(i, i)] = 1.0;
-                    m[(i, n + i)] = t;
-                    m[(i, 2 * n + i)] = t * t / 2.0;
-                    m[(i, lu + i)] = t * t * t / 6.0;
-                    m[(i, lh)] = th * xs[n + i];
+                self.add_point_curvature(&mut hm, &x, u, h, th, &hd, &g, yr * self.sign);
+            }
+        }
+        if let (true, Some(cr)) = (sing_curv, &self.collision) {
+            // collision rows: -y * Hd of each active pair, at node k and the interior points
+            let np = cr.model.pairs.len();
+            let r0 = self.m_dyn() + self.m_tau() + self.m_sing();
+            for pt in 0..self.coll_points() {
+                let (kk, jp) = self.coll_point(pt);
+                if kk != k {
+                    continue;
                 }
-                let mut hg = m.transpose() * hd * &m;
-                // second derivatives of q_i(w) weighted by g_i
-                for i in 0..n {
-                    let gi = g[i];
-                    let (qdd, uu) = (x[2 * n + i], u[i]);
-                    let put = |hg: &mut DMatrix<f64>, a: usize, b: usize, v: f64| {
-                        hg[(a, b)] += v;
-                        if a != b {
-                            hg[(b, a)] += v;
-                        }
-                    };
-                    put(&mut hg, n + i, lh, gi * th);
-                    put(&mut hg, 2 * n + i, lh, gi * th * t);
-                    put(&mut hg, lu + i, lh, gi * th * t * t / 2.0);
-                    put(&mut hg, lh, lh, gi * th * th * (qdd + t * uu));
+                let th = if jp == 0 { 0.0 } else { self.theta(jp) };
+                let xs = propagate(n, &x, u, th * h);
+                for p in 0..np {
+                    let yr = y[r0 + pt * np + p];
+                    if yr.abs() <= 1e-12 {
+                        continue;
+                    }
+                    if let Some((g, hd)) = self.pair_hessian(cr, &xs[..n], p) {
+                        self.add_point_curvature(&mut hm, &x, u, h, th, &hd, &g, yr);
+                    }
                 }
-                hm -= hg * (yr * self.sign);
             }
         }
         hm
+    }
+
+    /// Gradient and Hessian (central differences of the analytic gradient, step 1e-6 rad,
+    /// symmetrised) of pair `p`'s signed distance at `q`, when the pair is active.
+    fn pair_hessian(
+        &self,
+        cr: &CollisionRows<'_>,
+        q: &[f64],
+        p: usize,
+    ) -> Option<([f64; MAX_JOINTS], DMatrix<f64>)> {
+        let n = self.n;
+        let grad = |q: &[f64]| -> Option<(f64, [f64; MAX_JOINTS])> {
+            let kin = kinematics::forward(cr.model.robot(), q);
+            let placed = cr.model.place(&kin);
+            let c = cr.model.pair_contact(p, &placed, cr.activation + 1e-3)?;
+            Some((c.distance, cr.model.distance_gradient(q, &c)))
+        };
+        let (d0, g0) = grad(q)?;
+        if d0 >= cr.activation {
+            return None;
+        }
+        let mut hd = DMatrix::<f64>::zeros(n, n);
+        let d = 1e-6;
+        let mut qq = [0.0; MAX_JOINTS];
+        qq[..n].copy_from_slice(q);
+        for j in 0..n {
+            qq[j] = q[j] + d;
+            let (_, gp) = grad(&qq[..n])?;
+            qq[j] = q[j] - d;
+            let (_, gm) = grad(&qq[..n])?;
+            qq[j] = q[j];
+            for i in 0..n {
+                hd[(i, j)] = (gp[i] - gm[i]) / (2.0 * d);
+            }
+        }
+        Some((g0, (&hd + hd.transpose()) * 0.5))
+    }
+
+    /// Subtract `w` times the curvature of `phi(q(t))` from block Hessian `hm`, where
+    /// `q(t)` is the exact cubic at `t = th h` of the block's `(x, u, h)` (`th = 0`: the node),
+    /// `hd` the Hessian and `g` the gradient of `phi` at `q(t)`.
+    #[allow(clippy::too_many_arguments)]
+    fn add_point_curvature(
+        &self,
+        hm: &mut DMatrix<f64>,
+        x: &[f64],
+        u: &[f64],
+        h: f64,
+        th: f64,
+        hd: &DMatrix<f64>,
+        g: &[f64],
+        w: f64,
+    ) {
+        let n = self.n;
+        let nx = self.nx();
+        let nb = nx + n + 1;
+        let (lh, lu) = (nb - 1, nx);
+        let t = th * h;
+        let xs = propagate(n, x, u, t);
+        // M: local Jacobian of q(t) (n x nb)
+        let mut m = DMatrix::<f64>::zeros(n, nb);
+        for i in 0..n {
+            m[(i, i)] = 1.0;
+            m[(i, n + i)] = t;
+            m[(i, 2 * n + i)] = t * t / 2.0;
+            m[(i, lu + i)] = t * t * t / 6.0;
+            m[(i, lh)] = th * xs[n + i];
+        }
+        let mut hg = m.transpose() * hd * &m;
+        // second derivatives of q_i(w) weighted by g_i
+        for i in 0..n {
+            let gi = g[i];
+            let (qdd, uu) = (x[2 * n + i], u[i]);
+            let put = |hg: &mut DMatrix<f64>, a: usize, b: usize, v: f64| {
+                hg[(a, b)] += v;
+                if a != b {
+                    hg[(b, a)] += v;
+                }
+            };
+            put(&mut hg, n + i, lh, gi * th);
+            put(&mut hg, 2 * n + i, lh, gi * th * t);
+            put(&mut hg, lu + i, lh, gi * th * t * t / 2.0);
+            put(&mut hg, lh, lh, gi * th * th * (qdd + t * uu));
+        }
+        *hm -= hg * w;
     }
 
     /// Hessian of `det(D J)` at `q` by central differences of its analytic gradient
