@@ -254,3 +254,53 @@ fn ocp_goal_in_collision_is_infeasible_naming_the_pair() {
     assert_eq!(b.node, s.nodes);
     assert!(b.pair.as_deref().unwrap().contains("ball"), "{b:?}");
 }
+
+/// Overhead of the collision rows on the nonorth3r_block scene (run with `--release
+/// --ignored --nocapture`): best of 3 wall times of each solve with and without the rows.
+#[test]
+#[ignore]
+fn bench_ocp_collision_overhead() {
+    use cuspidal::ocp::{self, Connection, OcpSettings};
+    let r = robot::load("nonorth3r").unwrap();
+    let cm = block_scene(&r);
+    let s = OcpSettings::default();
+    let qb1 = [0.3, 5.083185, 1.9];
+    let qa2 = [-1.674004, 2.13356, 1.258117];
+    let (p, _) = ocp::build_with_collision(&r, &qb1, &qa2, None, &s, Some(&cm));
+    println!("pairs {} collision rows {} of {} nonlinear rows", p.coll_pairs(), p.m_coll(), p.m_nl());
+    let ball = ball_on_the_way(&r, &QA, &QB);
+    for (name, qa, qb, cm) in [
+        ("q_b1 -> q_a2", qb1, qa2, &cm),
+        ("q_a2 -> q_b1", qa2, qb1, &cm),
+        ("QA -> QB (ball on the way)", QA, QB, &ball),
+    ] {
+        for with in [false, true] {
+            let mut best = f64::INFINITY;
+            let mut last = None;
+            for _ in 0..3 {
+                let res = ocp::solve_pair_with_collision(
+                    &r,
+                    &qa,
+                    &qb,
+                    Connection::Straight,
+                    &s,
+                    with.then_some(&cm),
+                )
+                .unwrap();
+                best = best.min(res.solve_ms);
+                last = Some(res);
+            }
+            let res = last.unwrap();
+            println!(
+                "{name} collision rows {with}: {:?} T {:.4} s, {} QPs, {} IPM its, best {:.1} ms (qp {:.1} ms), min distance {:?}",
+                res.status,
+                res.t.unwrap(),
+                res.iterations,
+                res.ipm_iterations,
+                best,
+                res.qp_ms,
+                res.collision.map(|c| c.min_distance)
+            );
+        }
+    }
+}
