@@ -284,7 +284,7 @@ fn bench_ocp_collision_overhead() {
                     &qb,
                     Connection::Straight,
                     &s,
-                    with.then_some(&cm),
+                    with.then_some(cm),
                 )
                 .unwrap();
                 best = best.min(res.solve_ms);
