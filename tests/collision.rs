@@ -304,3 +304,26 @@ fn bench_ocp_collision_overhead() {
         }
     }
 }
+
+/// Joint 1 alone sweeps link 1 (at z = 0) through the ball at q1 ~ 0.7 rad, so no motion from
+/// q1 = 0.3 to 1.2 rad is collision-free. Known limitation (see the module docs of
+/// `ocp::collision`): the point-wise rows let link 1 jump over the ball between two constrained
+/// points (the SQP stretches T until an interval spans the ball); the result must not be
+/// `optimal`, and the dense collision check names the ball.
+#[test]
+fn ocp_blocked_by_the_ball_is_not_optimal_and_names_it() {
+    use cuspidal::ocp::{self, Connection, OcpSettings, OcpStatus};
+    let r = robot::load("nonorth3r").unwrap();
+    let cm = block_scene(&r);
+    let s = OcpSettings::default();
+    let (qa, qt) = ([0.3, 1.012616, 2.602793], [1.2, 1.012616, 2.602793]);
+    assert!(cm.is_free(&qa) && cm.is_free(&qt));
+    let res = ocp::solve_pair_with_collision(&r, &qa, &qt, Connection::Straight, &s, Some(&cm)).unwrap();
+    assert_ne!(res.status, OcpStatus::Optimal);
+    let named = res.violated.iter().flat_map(|v| v.pairs.iter()).any(|p| p.contains("ball"))
+        || res
+            .collision
+            .as_ref()
+            .is_some_and(|c| !c.passed && c.blocking_pair.as_deref().unwrap_or("").contains("ball"));
+    assert!(named, "{:?} {:?} {:?}", res.status, res.violated, res.collision);
+}

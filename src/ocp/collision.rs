@@ -7,8 +7,14 @@
 //! *between* the substeps (up to the model's `tolerance`, and up to the chord of the exact cubic
 //! between two substeps). A failed check names the blocking pair and the time.
 //!
-//! This is verification only: the SQP does not yet carry the linearised signed-distance
-//! constraints `d(q_k) >= d_min` (their gradient is [`CollisionModel::distance_gradient`]).
+//! With [`super::solve_pair_with_collision`] the SQP also carries the linearised
+//! signed-distance rows `d(q) >= d_min` of every pair at the nodes and the interior points
+//! ([`super::transcription::CollisionRows`], gradient [`CollisionModel::distance_gradient`]) and
+//! `optimal` requires this check to pass. The rows are point-wise: when an obstacle blocks every
+//! way, the SQP can stretch `T` until a link jumps over the obstacle between two constrained
+//! points; this check then fails (`verification_failed`, naming the pair) rather than the solve
+//! reporting `infeasible`. A conservative per-interval motion bound (as in
+//! [`CollisionModel::check_segment`]) would close that gap; it is not implemented yet.
 
 use super::verify::Sample;
 use crate::collision::CollisionModel;
