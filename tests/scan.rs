@@ -413,3 +413,86 @@ fn malformed_family_and_experiment_files_write_nothing() {
         assert!(!dir.join("results").exists(), "experiment case {k} wrote results/");
     }
 }
+
+/// `scan --plan` (issue 6): on the cuspidal nonorth3r (torus, eps 1e-3, seed 1, 200 poses) the
+/// witness's assembly-mode change is solved as a time-optimal OCP seeded with its verified
+/// path: `optimal`, verification passed, between two different IKS of one tool point (1e-9 m),
+/// and the written trajectory keeps the start's det J sign with `s det(D J) >= eps (1 - 1e-2)`
+/// at every verification substep (1e-2 is the default `verify_tol_eps`); the JSON fields exist
+/// with finite, positive values. On the non-cuspidal PUMA-like arm, `--plan` reports that
+/// there is nothing to plan and succeeds.
+#[test]
+fn scan_plan_solves_the_witness_change() {
+    let dir = temp_dir("scan-plan");
+    let out = dir.join("out");
+    let (c, o, e) = run_cli(&[
+        "scan",
+        "nonorth3r",
+        "--domain",
+        "torus",
+        "--poses",
+        "200",
+        "--plan",
+        "--nodes",
+        "40",
+        "--json",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(c, 0, "{e}");
+    let v: serde_json::Value = serde_json::from_str(&o).unwrap();
+    assert_eq!(v["cuspidal"], true);
+    let p = &v["witness"]["plan"];
+    assert_eq!(p["status"], "optimal", "{p}");
+    assert_eq!(p["verification"]["passed"], true, "{p}");
+    assert_eq!(p["verification"]["sign_kept"], true, "{p}");
+    assert_eq!(p["nodes"], 40);
+    assert_eq!(p["eps"].as_f64(), v["eps"].as_f64());
+    let t = p["T"].as_f64().unwrap();
+    assert!(t.is_finite() && t > 0.0, "T = {t}");
+    assert!(p["iterations"].as_u64().unwrap() >= 1);
+    assert!(p["solve_ms"].as_f64().unwrap() > 0.0);
+    let q = |k: &str| -> Vec<f64> { p[k].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect() };
+    let (q0, qt) = (q("q0"), q("qT"));
+    let r = robot::bundled("nonorth3r").unwrap();
+    let eps = v["eps"].as_f64().unwrap();
+    assert!((cuspidal::kinematics::fk(&r, &q0).pos - cuspidal::kinematics::fk(&r, &qt).pos).norm() < 1e-9);
+    assert!(cuspidal::math::torus_distance(&q0, &qt) > 1e-3, "the two IKS must differ");
+    let s0 = cuspidal::kinematics::scaled_det(&r, &q0).signum();
+    assert_eq!(s0, cuspidal::kinematics::scaled_det(&r, &qt).signum());
+    // The written trajectory: every substep keeps the sign and the eps margin.
+    let csv = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
+    let mut lines = csv.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let (iq1, idet) = (head.iter().position(|h| *h == "q1").unwrap(), head.len() - 1);
+    let mut rows = 0;
+    let mut last_q = Vec::new();
+    for l in lines {
+        let x: Vec<f64> = l.split(',').map(|f| f.parse().unwrap()).collect();
+        assert!(s0 * x[idet] >= eps * (1.0 - 1e-2), "det {} at t = {}", x[idet], x[0]);
+        let qk = &x[iq1..iq1 + 3];
+        assert!(s0 * cuspidal::kinematics::scaled_det(&r, qk) >= eps * (1.0 - 1e-2));
+        last_q = qk.to_vec();
+        rows += 1;
+    }
+    assert!(rows > 40 * 10, "{rows} samples");
+    assert!(last_q.iter().zip(&qt).all(|(a, b)| (a - b).abs() < 1e-6), "ends at qT: {last_q:?}");
+    for f in ["summary.json", "trajectory.csv", "jerk_torque.png", "path_on_aspects.png", "workspace.png"] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["report"]["witness"]["plan"]["status"], "optimal");
+
+    // Not cuspidal: nothing to plan, no error.
+    let puma = data_path("puma3r.toml");
+    let (c, o, e) = run_cli(&["scan", &puma, "--domain", "torus", "--poses", "100", "--plan", "--json"]);
+    assert_eq!(c, 0, "{e}");
+    let v: serde_json::Value = serde_json::from_str(&o).unwrap();
+    assert_eq!(v["cuspidal"], false);
+    assert_eq!(v["plan"]["status"], "nothing_to_plan");
+    let (c, o, e) = run_cli(&["scan", &puma, "--domain", "torus", "--poses", "100", "--plan"]);
+    assert_eq!(c, 0, "{e}");
+    assert!(o.contains("nothing to plan"), "{o}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -533,7 +533,7 @@ fn report_plan(
 /// The joint path of the winner (dense re-integration) on the aspect map in the plane of the
 /// first two relevant joints, sliced at `q0` (3R robots: the whole map), with the start, the
 /// goal and the aspect-path seed.
-fn path_on_map(
+pub(crate) fn path_on_map(
     g: &aspects::grid::GridMap,
     robot: &Robot,
     best: &plan::PairOutcome,

@@ -1,13 +1,15 @@
 //! `cuspidal scan`, `cuspidal sweep` and `cuspidal merge`.
 
 use super::common::*;
+use super::plancmd::{exit_for, load_settings, write_outputs, OcpOpts};
 use anyhow::{Context, Result};
 use clap::Args;
 use cuspidal::aspects::Domain;
 use cuspidal::experiment::io::write_json_atomic;
+use cuspidal::ocp::{OcpResult, OcpSettings};
 use cuspidal::robot::Robot;
 use cuspidal::scan::family::Family;
-use cuspidal::scan::robot_scan::{scan_robot, scan_robot_with, ScanReport, ScanSettings};
+use cuspidal::scan::robot_scan::{plan_witness, scan_robot, scan_robot_with, ScanReport, ScanSettings};
 use cuspidal::scan::sweep::{self, Row, Shard};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -102,6 +104,19 @@ pub struct ScanArgs {
     /// 6R `--png`: pixels per side of the slice (one IK per pixel).
     #[arg(long, default_value_t = 60)]
     pub slice_pixels: usize,
+    /// When cuspidal: solve the time-optimal assembly-mode change between the witness's two
+    /// IKS (same pose), seeded with its verified path, at the scan's eps. Reported under
+    /// `witness.plan` in the JSON; with `--out`, also trajectory.csv and jerk_torque.png.
+    /// Exit code 1 when the plan is not `optimal`.
+    #[arg(long)]
+    pub plan: bool,
+    /// `--plan`: OCP settings file (TOML, keys of `OcpSettings`; its `eps` is replaced by
+    /// the scan's eps).
+    #[arg(long, value_name = "FILE")]
+    pub plan_settings: Option<String>,
+    /// `--plan`: number of intervals N of the OCP (overrides the settings file).
+    #[arg(long)]
+    pub nodes: Option<usize>,
 }
 
 /// Draw a task-space slice of a 6R scan: pixels coloured by IKS count and IKS per aspect.
@@ -241,24 +256,158 @@ fn print_report(r: &ScanReport) {
     println!("time             {:.3} s", r.seconds);
 }
 
+/// The `--plan` result: the OCP of the witness and the settings it ran with.
+struct WitnessPlan {
+    settings: OcpSettings,
+    result: OcpResult,
+    q0: Vec<f64>,
+    qt: Vec<f64>,
+}
+
+/// JSON of the `--plan` result: the fields of `plan pair`'s summary plus the pair and `nodes`.
+fn plan_json(p: &WitnessPlan) -> serde_json::Value {
+    let mut v = super::plancmd::result_json(&p.result);
+    if let Some(obj) = v.as_object_mut() {
+        obj.insert("q0".into(), serde_json::json!(p.q0));
+        obj.insert("qT".into(), serde_json::json!(p.qt));
+        obj.insert("eps".into(), serde_json::json!(p.settings.eps));
+        obj.insert("nodes".into(), serde_json::json!(p.settings.nodes));
+        obj.insert("seed".into(), serde_json::json!("witness path"));
+    }
+    v
+}
+
+/// The `--plan` trajectory on the scan's aspect map (3R, grid map), drawn as `plan --out` does.
+fn plan_on_map(robot: &Robot, s: &ScanSettings, rep: &ScanReport, p: &WitnessPlan, png: &Path) -> Result<()> {
+    use cuspidal::aspects::{grid::GridMap, Evidence};
+    let Some(traj) = &p.result.trajectory else { return Ok(()) };
+    let mut a = s.aspects.clone();
+    a.resolution = rep.resolution.clone();
+    a.certified = rep.mode == Evidence::Certified;
+    let map = GridMap::build(robot, &a)?;
+    let outcome = cuspidal::plan::PairOutcome {
+        index: 0,
+        q0: p.q0.clone(),
+        qt: p.qt.clone(),
+        connected: Some(true),
+        path_points: rep.witness.as_ref().map(|w| w.path.len()).unwrap_or(0),
+        lower_bound: cuspidal::plan::duration_lower_bound(robot, &p.q0, &p.qt),
+        copy_of: None,
+        pruned: false,
+        result: p.result.clone(),
+    };
+    super::plancmd::path_on_map(&map, robot, &outcome, traj, &p.settings, png)
+}
+
+fn print_plan(plan: Option<&WitnessPlan>) {
+    let Some(p) = plan else {
+        println!("plan             nothing to plan: no nonsingular assembly-mode change was found");
+        return;
+    };
+    let r = &p.result;
+    println!(
+        "plan (AMC)       {}: T = {} s (guess {} s), {} QPs, {:.1} ms, N = {}, eps = {:e}",
+        r.status.as_str(),
+        r.t.map(|t| format!("{t:.4}")).unwrap_or_else(|| "-".into()),
+        r.t_guess.map(|t| format!("{t:.4}")).unwrap_or_else(|| "-".into()),
+        r.iterations,
+        r.solve_ms,
+        p.settings.nodes,
+        p.settings.eps
+    );
+    if let Some(v) = &r.verification {
+        println!(
+            "                 verification {}: min mu {:.4e}, det J sign kept {}{}",
+            if v.passed { "passed" } else { "FAILED" },
+            v.min_mu,
+            v.sign_kept,
+            if v.failed.is_empty() { String::new() } else { format!("; failed: {}", v.failed.join(", ")) }
+        );
+    }
+    for b in &r.boundary {
+        println!("                 boundary {:?} at node {} violated by {:.3e}", b.family, b.node, b.amount);
+    }
+}
+
 pub fn scan(a: ScanArgs) -> Result<ExitCode> {
     let robot = load_robot(&a.robot)?;
     let s = a.opts.build(&robot, 2000)?;
-    let rep = scan_robot_with(&robot, &s, load_collision(&robot, a.opts.scene.as_deref())?)?;
+    let ocp_settings = if a.plan {
+        let o = OcpOpts {
+            settings: a.plan_settings.clone(),
+            eps: Some(s.aspects.eps),
+            nodes: a.nodes,
+            interior_points: None,
+            verbose: false,
+            json: false,
+            out: None,
+        };
+        Some(load_settings(&o).context("--plan")?)
+    } else {
+        anyhow::ensure!(
+            a.plan_settings.is_none() && a.nodes.is_none(),
+            "--plan-settings and --nodes need --plan"
+        );
+        None
+    };
+    let cm = load_collision(&robot, a.opts.scene.as_deref())?;
+    let rep = scan_robot_with(&robot, &s, cm.clone())?;
+    let plan = match (&ocp_settings, &rep.witness) {
+        (Some(os), Some(w)) => {
+            let result = plan_witness(&robot, w, rep.eps, os, cm.as_deref())
+                .context("--plan: the OCP of the witness")?;
+            let settings = OcpSettings { eps: rep.eps, ..os.clone() };
+            let qt = w.path.last().cloned().unwrap_or_else(|| w.q_b.clone());
+            Some(WitnessPlan { settings, result, q0: w.q_a.clone(), qt })
+        }
+        _ => None,
+    };
+    let mut report = serde_json::to_value(&rep)?;
+    if a.plan {
+        match (&plan, report.get_mut("witness").and_then(|w| w.as_object_mut())) {
+            (Some(p), Some(w)) => {
+                w.insert("plan".into(), plan_json(p));
+            }
+            _ => {
+                if let Some(obj) = report.as_object_mut() {
+                    obj.insert(
+                        "plan".into(),
+                        serde_json::json!({
+                            "status": "nothing_to_plan",
+                            "reason": "no nonsingular assembly-mode change was found",
+                        }),
+                    );
+                }
+            }
+        }
+    }
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&rep)?);
+        println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         print_report(&rep);
+        if a.plan {
+            print_plan(plan.as_ref());
+        }
     }
-    if let Some(dir) = a.out {
+    if let Some(dir) = a.out.as_ref() {
         let summary = serde_json::json!({
             "tool": "cuspidal scan",
             "version": env!("CARGO_PKG_VERSION"),
             "robot": robot.name,
             "settings": s,
-            "report": rep,
+            "plan_settings": plan.as_ref().map(|p| &p.settings),
+            "report": report,
         });
-        write_json_atomic(&dir.join("summary.json"), &summary)?;
+        match &plan {
+            // summary.json, trajectory.csv and jerk_torque.png, as `plan --out` writes them.
+            Some(p) => {
+                write_outputs(dir, &robot, &p.result, &summary, &p.settings)?;
+                if robot.dof() == 3 && a.opts.scene.is_none() {
+                    plan_on_map(&robot, &s, &rep, p, &dir.join("path_on_aspects.png"))?;
+                }
+            }
+            None => write_json_atomic(&dir.join("summary.json"), &summary)?,
+        }
         if robot.dof() == 3 && a.png.is_none() {
             scan_png(&robot, &s, &rep, &dir.join("workspace.png"))?;
         }
@@ -270,7 +419,10 @@ pub fn scan(a: ScanArgs) -> Result<ExitCode> {
             slice_png(&robot, &s, &rep, png, a.slice_half, a.slice_pixels)?;
         }
     }
-    Ok(ExitCode::SUCCESS)
+    match &plan {
+        Some(p) => Ok(exit_for(p.result.status)),
+        None => Ok(ExitCode::SUCCESS),
+    }
 }
 
 /// The columns a sweep writes per robot.

@@ -530,6 +530,35 @@ pub fn scan_robot_with(
     })
 }
 
+/// The time-optimal assembly-mode change of a witness: the OCP of [`crate::ocp`] from
+/// [`Witness::q_a`] to the end of [`Witness::path`] (that is `q_b`, or `q_b + 2 pi K` when the
+/// torus path unwraps a joint; the same pose either way), seeded with the witness's verified
+/// path, with `s.eps` replaced by the scan's `eps` (the threshold the path was verified at).
+/// With `collision`, the OCP carries the signed-distance rows of the model and `optimal` also
+/// requires the collision check at the verification substeps.
+///
+/// # Errors
+/// [`crate::ocp::OcpError`] for invalid settings, or when an end of the path lies outside the
+/// joint limits (possible only in the torus domain for a robot with finite limits).
+pub fn plan_witness(
+    robot: &Robot,
+    w: &Witness,
+    eps: f64,
+    s: &crate::ocp::OcpSettings,
+    collision: Option<&crate::collision::CollisionModel>,
+) -> Result<crate::ocp::OcpResult, crate::ocp::OcpError> {
+    let s = crate::ocp::OcpSettings { eps, ..s.clone() };
+    let qt = w.path.last().cloned().unwrap_or_else(|| w.q_b.clone());
+    crate::ocp::solve_pair_with_collision(
+        robot,
+        &w.q_a,
+        &qt,
+        crate::ocp::Connection::Path(&w.path),
+        &s,
+        collision,
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
