@@ -8,12 +8,19 @@
 //! check runs lazily when a path query uses the edge ([`AspectMap::path`]): a failing edge is
 //! removed for good, the components are recomputed and A* runs again.
 //!
+//! With collision bodies, every edge that joins components has passed the conservative
+//! collision check ([`CollisionModel::check_segment`]) before it counts. The check runs in a
+//! Kruskal-style pass over the edges by increasing length, only on the edges that would join
+//! two components (or close a cycle winding round a periodic joint): the components are those
+//! of checking every edge, at a fraction of the checks (the other edges are checked only if a
+//! path query uses them, or if an invalidation makes them needed for the components).
+//!
 //! Nearest neighbours come from a kd-tree with minimum-image distances on periodic joints
 //! (bounding boxes are compared with the query and its images shifted by `2 pi`).
 
 use super::certified::DetBound;
 use super::path::{self, PathResult, PathSettings, PathStatus, SearchGraph, SegmentChecker, SegmentStatus};
-use super::unionfind::{compact, UnionFind, NONE};
+use super::unionfind::{compact, UnionFind, Winding, NONE};
 use super::{
     check_q, fixed_configuration, AspectError, AspectMap, AspectSettings, Component, Domain, Evidence,
     Location, MapStats,
@@ -29,9 +36,22 @@ use std::sync::atomic::{AtomicU64, AtomicU8, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
 use std::time::Instant;
 
+/// Midpoint passed (and, with collision bodies, the conservative collision check too); the
+/// dense singularity check is still to come (lazily, when a path uses the edge).
 const UNKNOWN: u8 = 0;
+/// Passed the dense check of a path query.
 const VALID: u8 = 1;
+/// Failed a check: removed from the graph.
 const INVALID: u8 = 2;
+/// Collision bodies only: the midpoint passed, the collision check has not run yet. The edge
+/// is usable by A* (the path check includes the collision check) but does not join
+/// components until it is checked; [`Roadmap::union_pass`] checks exactly the edges that
+/// would change the components.
+const UNCHECKED: u8 = 3;
+
+/// Edges checked in parallel per batch of [`Roadmap::union_pass`] (fixed, so the result does
+/// not depend on the thread count).
+const BATCH: usize = 1024;
 
 struct Cache {
     generation: u64,
@@ -50,6 +70,8 @@ pub struct Roadmap {
     /// Node signs (+1 / -1).
     signs: Vec<i8>,
     edges: Vec<(u32, u32)>,
+    /// Edge indices by increasing length (ties by index): the order of [`Roadmap::union_pass`].
+    order: Vec<u32>,
     state: Vec<AtomicU8>,
     adj_start: Vec<u32>,
     /// (neighbour, edge index).
@@ -164,32 +186,37 @@ impl Roadmap {
             .collect();
         edges.par_sort_unstable();
         edges.dedup();
-        // Midpoint pre-check.
-        let state: Vec<AtomicU8> = edges
+        // Midpoint pre-check (singularity). With collision bodies the conservative collision
+        // check is deferred to the union pass, which runs it only on the edges that would
+        // change the components (the others stay `UNCHECKED` until a path query uses them).
+        let pre: Vec<(f64, u8)> = edges
             .par_iter()
             .map(|&(a, b)| {
                 let qa = &samples[a as usize * n..(a as usize + 1) * n];
                 let qb = &samples[b as usize * n..(b as usize + 1) * n];
                 let mut d = [0.0; MAX_JOINTS];
-                shortest(&periodic, qa, qb, &mut d[..n]);
+                let d2 = shortest(&periodic, qa, qb, &mut d[..n]);
                 let mut qm = [0.0; MAX_JOINTS];
                 for j in 0..n {
                     qm[j] = qa[j] + 0.5 * d[j];
                 }
                 let f = kinematics::scaled_det(robot, &qm[..n]) * signs[a as usize] as f64;
-                let mut ok = f >= eps && f > 0.0;
-                if ok {
-                    if let Some(c) = cm {
-                        let mut qb2 = [0.0; MAX_JOINTS];
-                        for j in 0..n {
-                            qb2[j] = qa[j] + d[j];
-                        }
-                        ok = c.check_segment(qa, &qb2[..n]).free;
-                    }
-                }
-                AtomicU8::new(if ok { UNKNOWN } else { INVALID })
+                let ok = f >= eps && f > 0.0;
+                (
+                    d2,
+                    if !ok {
+                        INVALID
+                    } else if cm.is_some() {
+                        UNCHECKED
+                    } else {
+                        UNKNOWN
+                    },
+                )
             })
             .collect();
+        let mut order: Vec<u32> = (0..edges.len() as u32).collect();
+        order.par_sort_unstable_by(|&x, &y| pre[x as usize].0.total_cmp(&pre[y as usize].0).then(x.cmp(&y)));
+        let state: Vec<AtomicU8> = pre.iter().map(|&(_, st)| AtomicU8::new(st)).collect();
         // Adjacency (CSR).
         let mut deg = vec![0u32; nodes + 1];
         for &(a, b) in &edges {
@@ -217,6 +244,7 @@ impl Roadmap {
             samples,
             signs,
             edges,
+            order,
             state,
             adj_start,
             adj,
@@ -228,11 +256,15 @@ impl Roadmap {
             stats: MapStats::default(),
             collision,
         };
-        rm.refresh();
+        // First components: the union pass checks the collision of the edges that join
+        // components, in parallel batches (no lock is held here).
+        let (comp, components) = rm.union_pass(true);
+        *rm.cache.get_mut().expect("roadmap cache") = Cache { generation: 0, comp, components };
         let t2 = Instant::now();
         let mem = (rm.samples.capacity() * 8
             + rm.signs.capacity()
             + rm.edges.capacity() * 8
+            + rm.order.capacity() * 4
             + rm.state.capacity()
             + rm.adj_start.capacity() * 4
             + rm.adj.capacity() * 8
@@ -267,6 +299,50 @@ impl Roadmap {
         if cache.generation == gen {
             return;
         }
+        // Sequential: this may run inside a rayon task, under the cache lock.
+        let (comp, components) = self.union_pass(false);
+        *cache = Cache { generation: gen, comp, components };
+    }
+
+    /// Winding (in periods, per periodic joint slot) of edge `a -> b` taken the short way.
+    fn winding(&self, a: u32, b: u32, slot: &[usize; MAX_JOINTS]) -> Winding {
+        let n = self.n;
+        let (qa, qb) = (self.node(a), self.node(b));
+        let mut d = [0.0; MAX_JOINTS];
+        shortest(&self.periodic, qa, qb, &mut d[..n]);
+        let mut delta = [0i32; MAX_JOINTS];
+        for j in 0..n {
+            if self.periodic[j] {
+                delta[slot[j]] = ((qa[j] + d[j] - qb[j]) / (2.0 * PI)).round() as i32;
+            }
+        }
+        delta
+    }
+
+    /// The conservative collision check of edge `e` (the short way round periodic joints).
+    fn edge_collision_free(&self, e: usize) -> bool {
+        let Some(c) = self.collision.as_deref() else { return true };
+        let n = self.n;
+        let (a, b) = self.edges[e];
+        let qa = self.node(a);
+        let mut d = [0.0; MAX_JOINTS];
+        shortest(&self.periodic, qa, self.node(b), &mut d[..n]);
+        let mut qb = [0.0; MAX_JOINTS];
+        for j in 0..n {
+            qb[j] = qa[j] + d[j];
+        }
+        c.check_segment(qa, &qb[..n]).free
+    }
+
+    /// Components from the edges that are not `INVALID`, Kruskal-style in [`Roadmap::order`]
+    /// (shortest first): an `UNCHECKED` edge is collision-checked only when it would join two
+    /// components or close a cycle winding round a periodic joint (then it becomes `UNKNOWN`
+    /// or `INVALID`); an `UNCHECKED` edge whose ends are already joined with the same winding
+    /// cannot change the partition or the wraps and is left for the path queries. The result
+    /// is exactly the partition (and wraps) of checking every edge. Batches of [`BATCH`]
+    /// edges: candidates are chosen against the union-find before the batch, checked (in
+    /// parallel when `parallel`), then joined in order.
+    fn union_pass(&self, parallel: bool) -> (Vec<u32>, Vec<Component>) {
         let nodes = self.signs.len();
         let n = self.n;
         let np = self.periodic.iter().filter(|&&p| p).count();
@@ -283,23 +359,44 @@ impl Roadmap {
         let mut events = Vec::new();
         {
             let mut uf = UnionFind::new(&mut parent, &mut off, np, 0);
-            let mut d = [0.0; MAX_JOINTS];
-            for (e, &(a, b)) in self.edges.iter().enumerate() {
-                if self.state[e].load(Ordering::Relaxed) == INVALID {
-                    continue;
-                }
-                let qa = self.node(a);
-                let qb = self.node(b);
-                shortest(&self.periodic, qa, qb, &mut d[..n]);
-                let mut delta = [0i32; MAX_JOINTS];
-                for j in 0..n {
-                    if self.periodic[j] {
-                        delta[slot[j]] = ((qa[j] + d[j] - qb[j]) / (2.0 * PI)).round() as i32;
+            let mut cand: Vec<usize> = Vec::with_capacity(BATCH);
+            for batch in self.order.chunks(BATCH) {
+                cand.clear();
+                for &e in batch {
+                    let e = e as usize;
+                    if self.state[e].load(Ordering::Relaxed) != UNCHECKED {
+                        continue;
+                    }
+                    let (a, b) = self.edges[e];
+                    let delta = self.winding(a, b, &slot);
+                    let (ra, da) = uf.find(a);
+                    let (rb, db) = uf.find(b);
+                    let winds =
+                        (0..np).any(|k| (da[k].wrapping_add(delta[k]).wrapping_sub(db[k])) as i16 != 0);
+                    if ra != rb || winds {
+                        cand.push(e);
                     }
                 }
-                let mask = uf.union(a, b, &delta);
-                if mask != 0 {
-                    events.push((a, mask));
+                let free: Vec<bool> = if parallel {
+                    cand.par_iter().map(|&e| self.edge_collision_free(e)).collect()
+                } else {
+                    cand.iter().map(|&e| self.edge_collision_free(e)).collect()
+                };
+                for (&e, ok) in cand.iter().zip(free) {
+                    self.state[e].store(if ok { UNKNOWN } else { INVALID }, Ordering::Relaxed);
+                }
+                for &e in batch {
+                    let e = e as usize;
+                    let st = self.state[e].load(Ordering::Relaxed);
+                    if st == INVALID || st == UNCHECKED {
+                        continue;
+                    }
+                    let (a, b) = self.edges[e];
+                    let delta = self.winding(a, b, &slot);
+                    let mask = uf.union(a, b, &delta);
+                    if mask != 0 {
+                        events.push((a, mask));
+                    }
                 }
             }
         }
@@ -326,7 +423,7 @@ impl Roadmap {
                 representative: self.node(rep[c]).to_vec(),
             })
             .collect();
-        *cache = Cache { generation: gen, comp: parent, components };
+        (parent, components)
     }
 
     fn det_bound(&self) -> Option<&DetBound> {
@@ -433,7 +530,8 @@ impl SearchGraph for Roadmap {
         if let Ok(e) = self.edges.binary_search(&(a.min(b), a.max(b))) {
             let new = if ok { VALID } else { INVALID };
             let old = self.state[e].swap(new, Ordering::AcqRel);
-            if !ok && old != INVALID {
+            // Only an edge that counted in the components changes them.
+            if !ok && (old == UNKNOWN || old == VALID) {
                 self.generation.fetch_add(1, Ordering::AcqRel);
             }
         }
@@ -674,17 +772,77 @@ mod tests {
             seed: 2,
             ..AspectSettings::default()
         };
-        let m = Roadmap::build_with(&r, &s, Some(cm)).unwrap();
+        let m = Roadmap::build_with(&r, &s, Some(cm.clone())).unwrap();
         let mut crossing = 0;
         for (e, &(a, b)) in m.edges.iter().enumerate() {
             let (x, y) = (m.node(a)[0], m.node(b)[0]);
             let (lo, hi) = (x.min(y), x.max(y));
             if [PI / 2.0, -1.5 * PI].iter().any(|&c| lo < c && c < hi) {
                 crossing += 1;
-                assert_eq!(m.state[e].load(Ordering::Relaxed), INVALID, "edge {x} -> {y} tunnels the strip");
+                // Either rejected, or never counted in the components (not yet checked).
+                let st = m.state[e].load(Ordering::Relaxed);
+                assert!(st == INVALID || st == UNCHECKED, "edge {x} -> {y} tunnels the strip");
+                // An unchecked crossing edge fails its check when it is made.
+                if st == UNCHECKED {
+                    assert!(!m.edge_collision_free(e), "edge {x} -> {y} passes the collision check");
+                }
             }
         }
         assert!(crossing > 100, "only {crossing} edges cross the strip");
+        // The components respect the strip: joint 1 (limits +-2 pi) is blocked at pi/2 and
+        // -3 pi/2, so no component has nodes both inside and outside (-3 pi/2, pi/2).
+        let comps = m.cache.lock().unwrap().comp.clone();
+        let inside = |v: usize| (-1.5 * PI..PI / 2.0).contains(&m.node(v as u32)[0]);
+        let mut side: std::collections::HashMap<u32, bool> = std::collections::HashMap::new();
+        for (v, &c) in comps.iter().enumerate() {
+            let s = *side.entry(c).or_insert(inside(v));
+            assert_eq!(s, inside(v), "component {c} crosses the strip");
+        }
+    }
+
+    /// The union pass gives the components of checking every edge: on the strip scene (3000
+    /// samples, k = 12, seed 3) the partition and the wraps equal those computed after
+    /// collision-checking every edge that passed its midpoint, and some edges were skipped.
+    #[test]
+    fn union_pass_equals_checking_every_edge() {
+        let r = crate::robot::bundled("nonorth3r").unwrap();
+        let scene = crate::collision::Scene::parse(
+            "[[obstacles]]\nname = \"strip\"\nshape = \"box\"\nhalf_extents = [0.001, 0.95, 0.1]\nxyz = [0.0, 2.05, 0.0]\n",
+            "strip.toml",
+        )
+        .unwrap();
+        let cm = Arc::new(CollisionModel::new(&r, Some(&scene)).unwrap());
+        for domain in [Domain::Limits, Domain::Torus] {
+            let s = AspectSettings {
+                sampler: super::super::Sampler::Roadmap,
+                roadmap_samples: 3000,
+                seed: 3,
+                domain,
+                ..AspectSettings::default()
+            };
+            let m = Roadmap::build_with(&r, &s, Some(cm.clone())).unwrap();
+            let lazy = m.components();
+            let lazy_comp = m.cache.lock().unwrap().comp.clone();
+            let skipped = m.state.iter().filter(|st| st.load(Ordering::Relaxed) == UNCHECKED).count();
+            assert!(
+                skipped > m.edges.len() / 4,
+                "{domain:?}: only {skipped} of {} edges skipped",
+                m.edges.len()
+            );
+            // Check every remaining edge, then recompute.
+            for e in 0..m.edges.len() {
+                if m.state[e].load(Ordering::Relaxed) == UNCHECKED {
+                    let ok = m.edge_collision_free(e);
+                    m.state[e].store(if ok { UNKNOWN } else { INVALID }, Ordering::Relaxed);
+                }
+            }
+            let (eager_comp, eager) = m.union_pass(false);
+            assert_eq!(lazy_comp, eager_comp, "{domain:?}: partitions differ");
+            assert_eq!(lazy.len(), eager.len());
+            for (a, b) in lazy.iter().zip(&eager) {
+                assert_eq!((a.sign, a.nodes, &a.wraps), (b.sign, b.nodes, &b.wraps), "{domain:?}");
+            }
+        }
     }
 
     /// The kd-tree returns the same neighbours as a brute-force scan (periodic and non-periodic
