@@ -11,7 +11,7 @@
 //! With collision bodies, every edge that joins components has passed the conservative
 //! collision check ([`CollisionModel::check_segment`]) before it counts. The check runs in a
 //! Kruskal-style pass over the edges by increasing length, only on the edges that would join
-//! two components (or close a cycle winding round a periodic joint): the components are those
+//! two components (or make a component wrap round one more periodic joint): the components are those
 //! of checking every edge, at a fraction of the checks (the other edges are checked only if a
 //! path query uses them, or if an invalidation makes them needed for the components).
 //!
@@ -336,9 +336,10 @@ impl Roadmap {
 
     /// Components from the edges that are not `INVALID`, Kruskal-style in [`Roadmap::order`]
     /// (shortest first): an `UNCHECKED` edge is collision-checked only when it would join two
-    /// components or close a cycle winding round a periodic joint (then it becomes `UNKNOWN`
-    /// or `INVALID`); an `UNCHECKED` edge whose ends are already joined with the same winding
-    /// cannot change the partition or the wraps and is left for the path queries. The result
+    /// components or close a cycle winding round a periodic joint that its component does not
+    /// wrap yet (then it becomes `UNKNOWN` or `INVALID`); any other `UNCHECKED` edge cannot
+    /// change the partition or the wraps (the forest is the same as with every edge checked,
+    /// so is the winding of every cycle) and is left for the path queries. The result
     /// is exactly the partition (and wraps) of checking every edge. Batches of [`BATCH`]
     /// edges: candidates are chosen against the union-find before the batch, checked (in
     /// parallel when `parallel`), then joined in order.
@@ -360,6 +361,8 @@ impl Roadmap {
         {
             let mut uf = UnionFind::new(&mut parent, &mut off, np, 0);
             let mut cand: Vec<usize> = Vec::with_capacity(BATCH);
+            // Wrap mask of each root (periodic slots with a winding cycle so far).
+            let mut wm = vec![0u8; if np > 0 { nodes } else { 0 }];
             for batch in self.order.chunks(BATCH) {
                 cand.clear();
                 for &e in batch {
@@ -368,12 +371,22 @@ impl Roadmap {
                         continue;
                     }
                     let (a, b) = self.edges[e];
-                    let delta = self.winding(a, b, &slot);
                     let (ra, da) = uf.find(a);
                     let (rb, db) = uf.find(b);
-                    let winds =
-                        (0..np).any(|k| (da[k].wrapping_add(delta[k]).wrapping_sub(db[k])) as i16 != 0);
-                    if ra != rb || winds {
+                    let needed = ra != rb
+                        || np > 0 && {
+                            // Same component: only a cycle winding round a joint the component
+                            // does not wrap yet can change the wraps.
+                            let delta = self.winding(a, b, &slot);
+                            let mut m = 0u8;
+                            for k in 0..np {
+                                if (da[k].wrapping_add(delta[k]).wrapping_sub(db[k])) as i16 != 0 {
+                                    m |= 1 << k;
+                                }
+                            }
+                            m & !wm[ra as usize] != 0
+                        };
+                    if needed {
                         cand.push(e);
                     }
                 }
@@ -393,10 +406,17 @@ impl Roadmap {
                     }
                     let (a, b) = self.edges[e];
                     let delta = self.winding(a, b, &slot);
+                    if np == 0 {
+                        uf.union(a, b, &delta);
+                        continue;
+                    }
+                    let (ra, rb) = (uf.find(a).0, uf.find(b).0);
                     let mask = uf.union(a, b, &delta);
                     if mask != 0 {
                         events.push((a, mask));
                     }
+                    let r = if ra == rb { ra } else { uf.find(a).0 };
+                    wm[r as usize] = wm[ra as usize] | wm[rb as usize] | mask;
                 }
             }
         }
@@ -835,6 +855,9 @@ mod tests {
                     let ok = m.edge_collision_free(e);
                     m.state[e].store(if ok { UNKNOWN } else { INVALID }, Ordering::Relaxed);
                 }
+            }
+            if domain == Domain::Torus {
+                assert!(lazy.iter().any(|c| c.wraps.iter().any(|&w| w)), "no wrapping component to compare");
             }
             let (eager_comp, eager) = m.union_pass(false);
             assert_eq!(lazy_comp, eager_comp, "{domain:?}: partitions differ");
