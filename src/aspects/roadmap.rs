@@ -396,7 +396,10 @@ impl Roadmap {
                     cand.iter().map(|&e| self.edge_collision_free(e)).collect()
                 };
                 for (&e, ok) in cand.iter().zip(free) {
-                    self.state[e].store(if ok { UNKNOWN } else { INVALID }, Ordering::Relaxed);
+                    // Only from UNCHECKED: a path query may have decided the edge meanwhile.
+                    let new = if ok { UNKNOWN } else { INVALID };
+                    let _ =
+                        self.state[e].compare_exchange(UNCHECKED, new, Ordering::AcqRel, Ordering::Relaxed);
                 }
                 for &e in batch {
                     let e = e as usize;
