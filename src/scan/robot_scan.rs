@@ -15,7 +15,7 @@ use crate::robot::{Robot, Task};
 use rand::{Rng, SeedableRng};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use std::collections::HashMap;
+use std::collections::BTreeMap;
 
 /// Settings of a scan. Every field has a documented default.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
@@ -235,7 +235,8 @@ pub(crate) fn analyse_target(
         Domain::Torus => res.solutions.clone(),
         Domain::Limits => ik::with_copies(robot, &res.solutions),
     };
-    let mut by_comp: HashMap<u32, Vec<usize>> = HashMap::new();
+    // Ordered by component id: the pair (and so the witness) does not depend on hashing.
+    let mut by_comp: BTreeMap<u32, Vec<usize>> = BTreeMap::new();
     for (k, s) in all.iter().enumerate() {
         if let Ok(loc) = map.locate(&s.q) {
             if let Some(c) = loc.component() {
@@ -594,5 +595,25 @@ mod tests {
             }
             assert!(rep.max_iks_per_aspect >= 2 && rep.max_iks == 4, "{name}: {rep:?}");
         }
+    }
+
+    /// The witness's assembly-mode change as a time-optimal OCP (orth3r inside its limits, 60
+    /// poses, seed 1): `optimal`, verified, from q_a to the path's end (q_b: the limits domain
+    /// never shifts the end), at the scan's eps, keeping the det J sign.
+    #[test]
+    fn witness_plan_is_optimal_and_keeps_the_aspect() {
+        let r = bundled("orth3r").unwrap();
+        let rep = scan_robot(&r, &settings(Domain::Limits, 60)).unwrap();
+        let w = rep.witness.as_ref().expect("orth3r is cuspidal");
+        let s = crate::ocp::OcpSettings { eps: 0.5, ..Default::default() };
+        let res = plan_witness(&r, w, rep.eps, &s, None).unwrap();
+        assert_eq!(res.status, crate::ocp::OcpStatus::Optimal, "{:?} {:?}", res.violated, res.verification);
+        let v = res.verification.as_ref().unwrap();
+        assert!(v.passed && v.sign_kept, "{v:?}");
+        assert!(v.min_mu >= rep.eps * (1.0 - s.verify_tol_eps), "min mu {}", v.min_mu);
+        let traj = res.trajectory.as_ref().unwrap();
+        let end = traj.nodes.last().unwrap();
+        assert!(end.iter().zip(&w.q_b).all(|(a, b)| (a - b).abs() < 1e-6), "{end:?} vs {:?}", w.q_b);
+        assert!(traj.q0.iter().zip(&w.q_a).all(|(a, b)| (a - b).abs() < 1e-12));
     }
 }
