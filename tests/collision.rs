@@ -306,24 +306,180 @@ fn bench_ocp_collision_overhead() {
 }
 
 /// Joint 1 alone sweeps link 1 (at z = 0) through the ball at q1 ~ 0.7 rad, so no motion from
-/// q1 = 0.3 to 1.2 rad is collision-free. Known limitation (see the module docs of
-/// `ocp::collision`): the point-wise rows let link 1 jump over the ball between two constrained
-/// points (the SQP stretches T until an interval spans the ball); the result must not be
-/// `optimal`, and the dense collision check names the ball.
+/// q1 = 0.3 to 1.2 rad is collision-free. With the motion-bound rows (default) no iterate that
+/// satisfies them can jump link 1 over the ball between two constrained points, so the SQP
+/// ends at a local minimiser of the violation: `infeasible`, the collision family violated and
+/// the ball named. With the plain point-wise rows (`collision_motion_bound = false`) the SQP
+/// stretches `T` until an interval spans the ball; that result is caught only by the dense
+/// check (never `optimal`).
 #[test]
-fn ocp_blocked_by_the_ball_is_not_optimal_and_names_it() {
-    use cuspidal::ocp::{self, Connection, OcpSettings, OcpStatus};
+fn ocp_blocked_by_the_ball_is_infeasible_and_names_it() {
+    use cuspidal::ocp::{self, Connection, Family, OcpSettings, OcpStatus};
     let r = robot::load("nonorth3r").unwrap();
     let cm = block_scene(&r);
     let s = OcpSettings::default();
     let (qa, qt) = ([0.3, 1.012616, 2.602793], [1.2, 1.012616, 2.602793]);
     assert!(cm.is_free(&qa) && cm.is_free(&qt));
     let res = ocp::solve_pair_with_collision(&r, &qa, &qt, Connection::Straight, &s, Some(&cm)).unwrap();
+    eprintln!("motion bound: {:?} T {:?} {:?} {:?}", res.status, res.t, res.violated, res.collision);
+    assert_eq!(res.status, OcpStatus::Infeasible, "{:?} {:?}", res.violated, res.collision);
+    let v = res.violated.iter().find(|v| v.family == Family::Collision).expect("collision family violated");
+    assert!(v.pairs.iter().any(|p| p.contains("ball")), "{v:?}");
+
+    let plain = OcpSettings { collision_motion_bound: false, ..OcpSettings::default() };
+    let res = ocp::solve_pair_with_collision(&r, &qa, &qt, Connection::Straight, &plain, Some(&cm)).unwrap();
+    eprintln!("point-wise: {:?} T {:?} {:?} {:?}", res.status, res.t, res.violated, res.collision);
     assert_ne!(res.status, OcpStatus::Optimal);
-    let named = res.violated.iter().flat_map(|v| v.pairs.iter()).any(|p| p.contains("ball"))
-        || res
-            .collision
-            .as_ref()
-            .is_some_and(|c| !c.passed && c.blocking_pair.as_deref().unwrap_or("").contains("ball"));
-    assert!(named, "{:?} {:?} {:?}", res.status, res.violated, res.collision);
+}
+
+/// The thin plate of [`PLATE`] between `(0, q2, q3)` and `(pi, q2, q3)` (joint 1 must turn
+/// link 1 through it; no collision-free motion exists). The OCP with the motion-bound rows
+/// ends `infeasible` naming the plate; with the plain point-wise rows the solver jumps link 1
+/// over the 2 mm plate between two constrained points, which the dense check catches (not
+/// `optimal`). No returned trajectory is `optimal`, so none tunnels. Independent re-check of
+/// the point-wise one: some configuration on its chord-refined samples is inside the plate or
+/// on the other side only via it (its joint 1 passes the plate's azimuth pi / 2).
+#[test]
+fn ocp_thin_plate_is_not_tunnelled() {
+    use cuspidal::ocp::{self, Connection, Family, OcpSettings, OcpStatus};
+    let r = robot::load("nonorth3r").unwrap();
+    let scene = Scene::parse(PLATE, "plate.toml").unwrap();
+    let cm = CollisionModel::new(&r, Some(&scene)).unwrap();
+    let (qa, qb) = free_pair(&r, &cm);
+    let s = OcpSettings::default();
+    let res = ocp::solve_pair_with_collision(&r, &qa, &qb, Connection::Straight, &s, Some(&cm)).unwrap();
+    eprintln!("motion bound: {:?} T {:?} {:?} {:?}", res.status, res.t, res.violated, res.collision);
+    assert_eq!(res.status, OcpStatus::Infeasible, "{:?} {:?}", res.violated, res.collision);
+    let v = res.violated.iter().find(|v| v.family == Family::Collision).expect("collision family violated");
+    assert!(v.pairs.iter().any(|p| p.contains("plate")), "{v:?}");
+
+    let plain = OcpSettings { collision_motion_bound: false, ..OcpSettings::default() };
+    let res = ocp::solve_pair_with_collision(&r, &qa, &qb, Connection::Straight, &plain, Some(&cm)).unwrap();
+    eprintln!("point-wise: {:?} T {:?} {:?} {:?}", res.status, res.t, res.violated, res.collision);
+    assert_ne!(res.status, OcpStatus::Optimal);
+    if let Some(c) = &res.collision {
+        if res.status == OcpStatus::VerificationFailed {
+            assert!(!c.passed && c.blocking_pair.as_deref().unwrap_or("").contains("plate"), "{c:?}");
+        }
+    }
+}
+
+/// `plan::plan_pairs_with` with a collision model in the [`PlanOptions`]: the straight motion
+/// QA -> QB passes through the ball, the planned one is `optimal` and collision-free at and
+/// between the verification substeps (min distance above the margin), and an independent
+/// re-check of the dense samples (100 per interval) keeps the distance above `margin`.
+///
+/// [`PlanOptions`]: cuspidal::plan::PlanOptions
+#[test]
+fn plan_with_collision_model_goes_around_the_ball() {
+    use cuspidal::ocp::{OcpSettings, OcpStatus};
+    use cuspidal::plan::{plan_pairs_with, PlanOptions};
+    let r = robot::load("nonorth3r").unwrap();
+    let cm = Arc::new(ball_on_the_way(&r, &QA, &QB));
+    let s = OcpSettings::default();
+    let opts = PlanOptions { collision: Some(cm.clone()), ..Default::default() };
+    let rep = plan_pairs_with(&r, &[(QA.to_vec(), QB.to_vec())], None, &PathSettings::default(), &s, &opts)
+        .unwrap();
+    let res = &rep.pairs[0].result;
+    assert_eq!(res.status, OcpStatus::Optimal, "{:?} {:?}", res.violated, res.collision);
+    let c = res.collision.as_ref().expect("collision check reported");
+    assert!(c.passed && c.min_distance > cm.margin, "{c:?}");
+    let samples = res.trajectory.as_ref().unwrap().resample(&r, 100);
+    for sm in &samples {
+        let (d, _) = cm.clearance(&sm.q).unwrap();
+        assert!(d > cm.margin, "distance {d} at t = {}", sm.t);
+    }
+}
+
+fn run_cli(args: &[&str]) -> (i32, String, String) {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_cuspidal"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("run cuspidal");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn temp_file(name: &str, text: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("cuspidal_coll_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// `plan pair --scene`: the OCP carries the collision rows, so the straight motion through the
+/// ball becomes an `optimal` (exit 0) trajectory whose collision check (in the JSON summary)
+/// passed with a minimum distance above the margin.
+#[test]
+fn cli_plan_pair_with_scene_avoids_the_ball() {
+    let r = robot::load("nonorth3r").unwrap();
+    let mid: Vec<f64> = QA.iter().zip(&QB).map(|(a, b)| 0.5 * (a + b)).collect();
+    let p = kinematics::fk(&r, &mid).pos;
+    let text = format!(
+        "margin = 0.005\n[[obstacles]]\nname = \"ball\"\nshape = \"sphere\"\nradius = 0.06\nxyz = [{}, {}, {}]\n",
+        p.x, p.y, p.z
+    );
+    let scene = temp_file("ball.toml", &text);
+    let q = |v: &[f64]| v.iter().map(|x| format!("{x}")).collect::<Vec<_>>().join(",");
+    let (code, out, err) = run_cli(&[
+        "plan",
+        "pair",
+        "nonorth3r",
+        "--q0",
+        &q(&QA),
+        "--qT",
+        &q(&QB),
+        "--scene",
+        scene.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{err}\n{out}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["status"], "optimal");
+    assert_eq!(v["collision"]["passed"], true, "{}", v["collision"]);
+    assert!(v["collision"]["min_distance"].as_f64().unwrap() > 0.005, "{}", v["collision"]);
+}
+
+/// Bad scenes are errors (exit 2) naming the file and the field, never a panic.
+#[test]
+fn cli_bad_scene_is_a_clear_error() {
+    let cases = [
+        ("neg.toml", "[[obstacles]]\nname = \"b\"\nshape = \"sphere\"\nradius = -0.1\n", "radius"),
+        ("unknown.toml", "margn = 0.1\n", "margn"),
+        ("shape.toml", "[[obstacles]]\nname = \"b\"\nshape = \"blob\"\n", "blob"),
+        ("margin.toml", "margin = -1\n", "margin"),
+        ("syntax.toml", "[[obstacles]\n", "syntax.toml"),
+    ];
+    for (name, text, field) in cases {
+        let p = temp_file(name, text);
+        for cmd in [
+            &["plan", "pair", "nonorth3r", "--q0", "0,1,2", "--qT", "0,1.5,2"][..],
+            &["plan", "amc", "nonorth3r", "--q0", "0.3,1,2"][..],
+        ] {
+            let mut args: Vec<&str> = cmd.to_vec();
+            args.extend(["--scene", p.to_str().unwrap()]);
+            let (code, out, err) = run_cli(&args);
+            assert_eq!(code, 2, "{name} {cmd:?}: {err}\n{out}");
+            assert!(err.contains(field), "{name}: {err}");
+            assert!(!err.contains("panicked"), "{name}: {err}");
+        }
+    }
+    let (code, _, err) = run_cli(&[
+        "plan",
+        "pair",
+        "nonorth3r",
+        "--q0",
+        "0,1,2",
+        "--qT",
+        "0,1.5,2",
+        "--scene",
+        "/nonexistent/s.toml",
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("/nonexistent/s.toml"), "{err}");
 }

@@ -143,8 +143,9 @@ pub struct PairArgs {
     /// result) as JSON to this file, for `experiments/casadi_reference.py`.
     #[arg(long)]
     pub export: Option<String>,
-    /// Scene file (TOML: obstacles and margin): verify the trajectory against the collision
-    /// bodies at every verification substep and between them (exit 1 when it collides).
+    /// Scene file (TOML: obstacles and margin): the OCP carries the signed-distance rows of
+    /// every link/obstacle (and self-collision) pair, and `optimal` requires the trajectory to
+    /// be collision-free at and between the verification substeps (exit 1 otherwise).
     #[arg(long)]
     pub scene: Option<std::path::PathBuf>,
     #[command(flatten)]
@@ -199,16 +200,12 @@ fn pair(a: PairArgs) -> Result<ExitCode> {
     let q0 = parse_cfg(&robot, &a.q0, "--q0", a.deg)?;
     let qt = parse_cfg(&robot, &a.qt, "--qT", a.deg)?;
     let s = load_settings(&a.opts)?;
-    let r = ocp::solve_pair(&robot, &q0, &qt, Connection::Straight, &s)?;
+    let cm = load_collision(&robot, a.scene.as_deref())?;
+    let r = ocp::solve_pair_with_collision(&robot, &q0, &qt, Connection::Straight, &s, cm.as_deref())?;
     let mut summary = result_json(&r);
-    let collision = match (load_collision(&robot, a.scene.as_deref())?, &r.trajectory) {
-        (Some(cm), Some(traj)) => {
-            Some(ocp::collision::verify_collision(&cm, &traj.resample(&robot, s.verify_substeps)))
-        }
-        _ => None,
-    };
-    if let (Some(c), Some(obj)) = (&collision, summary.as_object_mut()) {
-        obj.insert("collision".into(), serde_json::to_value(c)?);
+    let collision = r.collision.clone();
+    if let (Some(m), Some(obj)) = (&cm, summary.as_object_mut()) {
+        obj.insert("scene".into(), json!(m.scene_name));
     }
     if let Some(obj) = summary.as_object_mut() {
         obj.insert("robot".into(), json!(robot.name));
@@ -388,7 +385,13 @@ fn parse_pose(
     }
 }
 
-fn build_map(robot: &Robot, m: &MapOpts, eps: f64) -> Result<Option<aspects::Aspects>> {
+/// The aspect map (and the collision model of `--scene`, which every OCP of the plan then
+/// carries).
+fn build_map(
+    robot: &Robot,
+    m: &MapOpts,
+    eps: f64,
+) -> Result<(Option<aspects::Aspects>, Option<std::sync::Arc<cuspidal::collision::CollisionModel>>)> {
     let on = match m.map.as_str() {
         "on" => true,
         "off" => false,
@@ -403,19 +406,19 @@ fn build_map(robot: &Robot, m: &MapOpts, eps: f64) -> Result<Option<aspects::Asp
             roadmap_samples: m.map_samples,
             ..aspects::AspectSettings::default()
         };
-        return Ok(Some(
-            aspects::build_with_collision(robot, &settings, Some(cm)).context("building the aspect map")?,
-        ));
+        let map = aspects::build_with_collision(robot, &settings, Some(cm.clone()))
+            .context("building the aspect map")?;
+        return Ok((Some(map), Some(cm)));
     }
     if !on {
-        return Ok(None);
+        return Ok((None, None));
     }
     let settings = aspects::AspectSettings {
         eps,
         resolution: vec![m.map_resolution],
         ..aspects::AspectSettings::default()
     };
-    Ok(Some(aspects::build(robot, &settings).context("building the aspect map")?))
+    Ok((Some(aspects::build(robot, &settings).context("building the aspect map")?), None))
 }
 
 fn ptp_cmd(a: PtpArgs) -> Result<ExitCode> {
@@ -423,7 +426,8 @@ fn ptp_cmd(a: PtpArgs) -> Result<ExitCode> {
     let z0 = parse_pose(&robot, a.from.as_ref(), a.from_q.as_ref(), "from", a.deg)?;
     let zt = parse_pose(&robot, a.to.as_ref(), a.to_q.as_ref(), "to", a.deg)?;
     let s = load_settings(&a.opts)?;
-    let map = build_map(&robot, &a.map, s.eps)?;
+    let (map, cm) = build_map(&robot, &a.map, s.eps)?;
+    let opts = plan::PlanOptions { collision: cm, ..a.map.plan_options() };
     let rep = plan::ptp_with(
         &robot,
         &z0,
@@ -431,7 +435,7 @@ fn ptp_cmd(a: PtpArgs) -> Result<ExitCode> {
         map.as_ref().map(|m| m.as_map()),
         &aspects::PathSettings::default(),
         &s,
-        &a.map.plan_options(),
+        &opts,
     )?;
     report_plan(&robot, &rep, &a.opts, &s, map.as_ref())
 }
@@ -440,14 +444,15 @@ fn amc_cmd(a: AmcArgs) -> Result<ExitCode> {
     let robot = load_robot(&a.robot)?;
     let q0 = parse_cfg(&robot, &a.q0, "--q0", a.deg)?;
     let s = load_settings(&a.opts)?;
-    let map = build_map(&robot, &a.map, s.eps)?;
+    let (map, cm) = build_map(&robot, &a.map, s.eps)?;
+    let opts = plan::PlanOptions { collision: cm, ..a.map.plan_options() };
     let rep = plan::amc_with(
         &robot,
         &q0,
         map.as_ref().map(|m| m.as_map()),
         &aspects::PathSettings::default(),
         &s,
-        &a.map.plan_options(),
+        &opts,
     )?;
     report_plan(&robot, &rep, &a.opts, &s, map.as_ref())
 }

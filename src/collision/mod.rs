@@ -406,6 +406,13 @@ impl CollisionModel {
         (ca - cb).norm() - ba.radius - rb
     }
 
+    /// Bound on the rate of change of pair `p`'s distance (m/s) when every joint `j` moves at
+    /// most at `|qd_j| <= rate[j]` (rad/s): `sum_j c_pj rate_j` (see the module docs; the
+    /// same bound as the segment check's).
+    pub fn pair_speed(&self, p: usize, rate: &[f64]) -> f64 {
+        self.pairs[p].speed.iter().zip(rate).map(|(c, r)| c * r.abs()).sum()
+    }
+
     /// Exact distance of pair `p` (m, 0 when touching or penetrating).
     pub fn pair_distance(&self, p: usize, placed: &[Isometry3<f64>]) -> f64 {
         let pair = &self.pairs[p];

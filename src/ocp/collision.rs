@@ -10,11 +10,27 @@
 //! With [`super::solve_pair_with_collision`] the SQP also carries the linearised
 //! signed-distance rows `d(q) >= d_min` of every pair at the nodes and the interior points
 //! ([`super::transcription::CollisionRows`], gradient [`CollisionModel::distance_gradient`]) and
-//! `optimal` requires this check to pass. The rows are point-wise: when an obstacle blocks every
-//! way, the SQP can stretch `T` until a link jumps over the obstacle between two constrained
-//! points; this check then fails (`verification_failed`, naming the pair) rather than the solve
-//! reporting `infeasible`. A conservative per-interval motion bound (as in
-//! [`CollisionModel::check_segment`]) would close that gap; it is not implemented yet.
+//! `optimal` requires this check to pass.
+//!
+//! # Why a blocked motion is `infeasible`, not tunnelled
+//! Point-wise rows alone are not enough: when an obstacle blocks every way, the SQP can stretch
+//! `T` until a link jumps over the obstacle between two constrained points (observed: the thin
+//! plate of `tests/collision.rs` at `T` = 44 s). The rows therefore carry a conservative motion
+//! bound (setting `collision_motion_bound`, default on, remedy (b) of issue 7): at every
+//! constrained point `d_p(q) >= d_min + h b_p`, where `h b_p` bounds how much pair `p`'s distance
+//! can change within half the gap to the neighbouring points (`h / (2 (m + 1))`) at the
+//! velocity limits (`b_p = sum_j c_pj qd_max_j / (2 (m + 1))`, `c_pj` the lever arms of the
+//! segment check). Every instant lies within that half-gap of a constrained point, so any
+//! iterate that satisfies the rows (and `|qd| <= qd_max`, which the verification checks) keeps
+//! `d >= d_min > 0` *continuously*; a link can only reach the other side of an obstacle by
+//! passing through a configuration with `d < d_min`, which violates some row. With no
+//! collision-free motion the SQP thus ends at a local minimiser of the violation: `infeasible`,
+//! and [`super::Violated::pairs`] names the blocking pairs. This is preferred over refinement
+//! rounds (add points where the dense check failed, re-solve), which cost a solve per round and
+//! can still end with a jump between the new points after the last round. The price is an
+//! extra clearance `h b_p` near obstacles (about 6 cm for the 3R at `h` = 0.04 s, 3 interior
+//! points: conservative, as it assumes every joint at full speed). This dense check stays as
+//! the certificate of `optimal` (it also covers the rest-to-rest end pieces).
 
 use super::verify::Sample;
 use crate::collision::CollisionModel;

@@ -243,6 +243,7 @@ pub fn build_with_collision<'a>(
             d_min,
             activation: s.collision_activation.max(d_min + 1e-3),
             interior: s.collision_interior,
+            motion_bound: s.collision_motion_bound,
         });
     }
     let straight = [q0.to_vec(), qt.to_vec()];

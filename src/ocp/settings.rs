@@ -60,6 +60,13 @@ pub struct OcpSettings {
     pub collision_activation: f64,
     /// Also impose the collision rows at the `interior_points` of every interval. Default true.
     pub collision_interior: bool,
+    /// Conservative motion bound in the collision rows: each constrained point must clear
+    /// `d_min` plus the largest distance change over the half-gap to its neighbours,
+    /// `h sum_j c_pj qd_max_j / (2 (m + 1))` (see [`super::transcription::CollisionRows`]),
+    /// so a trajectory that satisfies the rows (and its velocity limits) cannot pass through
+    /// an obstacle between two constrained points. Default true; `false` gives the plain
+    /// point-wise rows.
+    pub collision_motion_bound: bool,
     // --- SQP ---
     /// Feasibility tolerance: largest scaled constraint violation accepted at `optimal`
     /// (dynamics rows in rad, rad/s / qd_max, rad/s^2 / qdd_max; torques / tau_max;
@@ -156,6 +163,7 @@ impl Default for OcpSettings {
             collision_d_min: 0.01,
             collision_activation: 0.1,
             collision_interior: true,
+            collision_motion_bound: true,
             tol_feas: 1e-7,
             tol_opt: 1e-7,
             tol_step: 1e-9,

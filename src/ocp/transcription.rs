@@ -78,6 +78,17 @@ pub enum Family {
 /// [`CollisionModel::distance_gradient`]. Rows are reserved for every pair at every point, so
 /// the Jacobian pattern is fixed; a pair farther than `activation` has the constant value
 /// `activation - d_min > 0` and zero gradient (the value is continuous at the switch).
+///
+/// With `motion_bound` the row is `min(d(q) - h b_p, activation) - d_min >= 0` with
+/// `b_p = sum_j c_pj qd_max_j / (2 (m + 1))` ([`CollisionModel::pair_speed`] at the velocity
+/// limits; `m` the interior points per interval, 0 without `interior`). The constrained points
+/// are `h / (m + 1)` apart, so every time of the trajectory lies within `h / (2 (m + 1))` of
+/// one; while `|qd_j| <= qd_max_j` the pair's distance changes by at most `h b_p` over that
+/// time, hence `d >= d_min` holds *everywhere* between the points, not only at them: the
+/// solver cannot move a link through an obstacle between two constrained points, however
+/// thin the obstacle. (The two end pieces of length `h / (2 (m + 1))` start and end at rest,
+/// where a joint moves by at most `jerk_max t^3 / 6`; they are covered by the boundary check
+/// and the verification substeps.)
 #[derive(Clone, Copy)]
 pub struct CollisionRows<'a> {
     /// Bodies, obstacles and pairs.
@@ -88,6 +99,8 @@ pub struct CollisionRows<'a> {
     pub activation: f64,
     /// Also constrain the interior points of every interval (those of the singularity rows).
     pub interior: bool,
+    /// Add the conservative motion bound `h b_p` (see above).
+    pub motion_bound: bool,
 }
 
 impl std::fmt::Debug for CollisionRows<'_> {
@@ -98,6 +111,7 @@ impl std::fmt::Debug for CollisionRows<'_> {
             .field("d_min", &self.d_min)
             .field("activation", &self.activation)
             .field("interior", &self.interior)
+            .field("motion_bound", &self.motion_bound)
             .finish()
     }
 }
@@ -515,7 +529,7 @@ impl<'a> Problem<'a> {
                 });
             }
             if let Some(cr) = &self.collision {
-                for (p, d, _) in self.pair_distances(cr, &q[..self.n]) {
+                for (p, d, _) in self.pair_distances(cr, &q[..self.n], &[]) {
                     if d < cr.d_min {
                         out.push(BoundaryViolation {
                             family: Family::Collision,
@@ -545,15 +559,33 @@ impl<'a> Problem<'a> {
         self.collision_rows(z, c, &mut push);
     }
 
+    /// Motion-bound rates `b_p` (m/s) of every pair (zeros without
+    /// [`CollisionRows::motion_bound`]); see [`CollisionRows`].
+    pub fn collision_rates(&self) -> Vec<f64> {
+        let Some(cr) = &self.collision else { return Vec::new() };
+        let np = cr.model.pairs.len();
+        if !cr.motion_bound {
+            return vec![0.0; np];
+        }
+        let m = if cr.interior { self.m_int } else { 0 };
+        let cover = 1.0 / (2.0 * (m + 1) as f64);
+        (0..np).map(|p| cover * cr.model.pair_speed(p, &self.qd_max[..self.n])).collect()
+    }
+
     /// Every pair with `(pair, distance, gradient)` whose signed distance at `q` is below the
-    /// activation distance (m, m/rad). A pair whose witness normal is undefined (capsule axes
+    /// activation distance plus `extra[p]` (m, m/rad; `extra` may be empty). A pair whose witness normal is undefined (capsule axes
     /// intersecting: deep penetration) gets its exact distance 0 and a zero gradient.
-    fn pair_distances(&self, cr: &CollisionRows<'_>, q: &[f64]) -> Vec<(usize, f64, [f64; MAX_JOINTS])> {
+    fn pair_distances(
+        &self,
+        cr: &CollisionRows<'_>,
+        q: &[f64],
+        extra: &[f64],
+    ) -> Vec<(usize, f64, [f64; MAX_JOINTS])> {
         let kin = kinematics::forward(cr.model.robot(), q);
         let placed = cr.model.place(&kin);
         let mut out = Vec::new();
         for p in 0..cr.model.pairs.len() {
-            match cr.model.pair_contact(p, &placed, cr.activation) {
+            match cr.model.pair_contact(p, &placed, cr.activation + extra.get(p).copied().unwrap_or(0.0)) {
                 Some(c) => out.push((p, c.distance, cr.model.distance_gradient(q, &c))),
                 None => {
                     if cr.model.pair_distance(p, &placed) <= 0.0 {
@@ -575,17 +607,30 @@ impl<'a> Problem<'a> {
         let r0 = self.m_dyn() + self.m_tau() + self.m_sing();
         let mut val = vec![0.0; np];
         let mut grad = vec![[0.0; MAX_JOINTS]; np];
+        // d(row)/dh through the motion bound: -b_p while the pair is active, else 0
+        let mut dbound = vec![0.0; np];
+        let rates = self.collision_rates();
+        let mut extra = vec![0.0; np];
         for pt in 0..self.coll_points() {
             let (k, jp) = self.coll_point(pt);
             let x = self.state(z, k);
             let u = self.input(z, k.min(self.nint - 1));
+            let hk = z[self.ih(k.min(self.nint - 1))];
             let (th, t) = if jp == 0 { (0.0, 0.0) } else { (self.theta(jp), self.theta(jp) * z[self.ih(k)]) };
             let xs = if jp == 0 { x } else { propagate(n, &x, u, t) };
             val.iter_mut().for_each(|v| *v = cr.activation - cr.d_min);
             grad.iter_mut().for_each(|g| *g = [0.0; MAX_JOINTS]);
-            for (p, d, g) in self.pair_distances(&cr, &xs[..n]) {
-                val[p] = d.min(cr.activation) - cr.d_min;
-                grad[p] = g;
+            dbound.iter_mut().for_each(|v| *v = 0.0);
+            for p in 0..np {
+                extra[p] = hk * rates[p];
+            }
+            for (p, d, g) in self.pair_distances(&cr, &xs[..n], &extra) {
+                let e = d - extra[p];
+                if e < cr.activation {
+                    val[p] = e - cr.d_min;
+                    grad[p] = g;
+                    dbound[p] = -rates[p];
+                }
             }
             for p in 0..np {
                 let r = r0 + pt * np + p;
@@ -596,6 +641,7 @@ impl<'a> Problem<'a> {
                     for j in 0..n {
                         push(r, b + j, g[j]);
                     }
+                    push(r, self.ih(k), dbound[p]);
                     continue;
                 }
                 if let Some(b) = self.ix(k) {
@@ -610,7 +656,7 @@ impl<'a> Problem<'a> {
                 for i in 0..n {
                     push(r, bu + i, g[i] * t * t * t / 6.0);
                 }
-                let dh: f64 = (0..n).map(|i| g[i] * th * xs[n + i]).sum();
+                let dh: f64 = (0..n).map(|i| g[i] * th * xs[n + i]).sum::<f64>() + dbound[p];
                 push(r, self.ih(k), dh);
             }
         }
@@ -903,6 +949,7 @@ impl<'a> Problem<'a> {
             // collision rows: -y * Hd of each active pair, at node k and the interior points
             let np = cr.model.pairs.len();
             let r0 = self.m_dyn() + self.m_tau() + self.m_sing();
+            let rates = self.collision_rates();
             for pt in 0..self.coll_points() {
                 let (kk, jp) = self.coll_point(pt);
                 if kk != k {
@@ -915,7 +962,7 @@ impl<'a> Problem<'a> {
                     if yr.abs() <= 1e-12 {
                         continue;
                     }
-                    if let Some((g, hd)) = self.pair_hessian(cr, &xs[..n], p) {
+                    if let Some((g, hd)) = self.pair_hessian(cr, &xs[..n], p, h * rates[p]) {
                         self.add_point_curvature(&mut hm, &x, u, h, th, &hd, &g, yr);
                     }
                 }
@@ -925,22 +972,24 @@ impl<'a> Problem<'a> {
     }
 
     /// Gradient and Hessian (central differences of the analytic gradient, step 1e-6 rad,
-    /// symmetrised) of pair `p`'s signed distance at `q`, when the pair is active.
+    /// symmetrised) of pair `p`'s signed distance at `q`, when the pair is active (distance
+    /// minus the motion bound `extra` below the activation distance).
     fn pair_hessian(
         &self,
         cr: &CollisionRows<'_>,
         q: &[f64],
         p: usize,
+        extra: f64,
     ) -> Option<([f64; MAX_JOINTS], DMatrix<f64>)> {
         let n = self.n;
         let grad = |q: &[f64]| -> Option<(f64, [f64; MAX_JOINTS])> {
             let kin = kinematics::forward(cr.model.robot(), q);
             let placed = cr.model.place(&kin);
-            let c = cr.model.pair_contact(p, &placed, cr.activation + 1e-3)?;
+            let c = cr.model.pair_contact(p, &placed, cr.activation + extra + 1e-3)?;
             Some((c.distance, cr.model.distance_gradient(q, &c)))
         };
         let (d0, g0) = grad(q)?;
-        if d0 >= cr.activation {
+        if d0 - extra >= cr.activation {
             return None;
         }
         let mut hd = DMatrix::<f64>::zeros(n, n);

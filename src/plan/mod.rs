@@ -10,13 +10,22 @@
 //! # Problem 2
 //! An assembly-mode change from a fixed `q0` at its own pose: the candidates are the solutions
 //! of `fk(q0)` with the sign of `det J(q0)` other than `q0` and its own `2 pi` copies.
+//!
+//! # Collision bodies
+//! With [`PlanOptions::collision`] every OCP carries the signed-distance rows of the model and
+//! is `optimal` only when collision-free at and between the verification substeps (a goal in
+//! collision is `infeasible` before solving, naming the pair). Pass an aspect map built with
+//! the same model ([`crate::aspects::build_with_collision`]) so that pairs the obstacles
+//! separate are `not_connected` and the seeds are collision-free paths.
 
 use crate::aspects::{AspectMap, PathSettings, PathStatus};
+use crate::collision::CollisionModel;
 use crate::ik::{self, IkError, Target};
 use crate::ocp::{self, Connection, OcpError, OcpResult, OcpSettings, OcpStatus};
 use crate::robot::Robot;
 use rayon::prelude::*;
 use serde::Serialize;
+use std::sync::Arc;
 use thiserror::Error;
 
 /// Misuse of the planning entry points.
@@ -71,7 +80,7 @@ pub struct PlanReport {
 }
 
 /// Options of Algorithm 1 beyond the OCP settings.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug)]
 pub struct PlanOptions {
     /// Solve one pair per class of common `2 pi k` shifts (`q0 mod 2 pi`, `qT - q0` equal) and
     /// shift its result to the others when the trajectory keeps `copy_margin` from the joint
@@ -84,11 +93,29 @@ pub struct PlanOptions {
     /// far (pairs are solved in increasing lower-bound order); the winner is unchanged, the
     /// skipped pairs are reported `pruned`. Default false (the paper solves every pair).
     pub prune: bool,
+    /// Collision bodies (scene obstacles, self-collision): every OCP carries their
+    /// signed-distance rows and `optimal` requires the collision check at and between the
+    /// verification substeps ([`ocp::solve_pair_with_collision`]). Default `None`.
+    pub collision: Option<Arc<CollisionModel>>,
+}
+
+impl PartialEq for PlanOptions {
+    /// Field-wise; two collision models are equal when they are the same shared model.
+    fn eq(&self, o: &Self) -> bool {
+        self.reuse_copies == o.reuse_copies
+            && self.copy_margin == o.copy_margin
+            && self.prune == o.prune
+            && match (&self.collision, &o.collision) {
+                (None, None) => true,
+                (Some(a), Some(b)) => Arc::ptr_eq(a, b),
+                _ => false,
+            }
+    }
 }
 
 impl Default for PlanOptions {
     fn default() -> Self {
-        PlanOptions { reuse_copies: true, copy_margin: 1e-3, prune: false }
+        PlanOptions { reuse_copies: true, copy_margin: 1e-3, prune: false, collision: None }
     }
 }
 
@@ -276,7 +303,8 @@ pub fn plan_pairs_with(
             None => Connection::Straight,
         };
         solved.fetch_add(1, Ordering::Relaxed);
-        let r = ocp::solve_pair(robot, q0, qt, conn, s).map(|r| mk(r, None, false));
+        let r = ocp::solve_pair_with_collision(robot, q0, qt, conn, s, opts.collision.as_deref())
+            .map(|r| mk(r, None, false));
         if let Ok(o) = &r {
             if o.result.status == OcpStatus::Optimal {
                 let mut b = best_t.lock().unwrap();
