@@ -148,6 +148,18 @@ pub struct PairArgs {
     /// be collision-free at and between the verification substeps (exit 1 otherwise).
     #[arg(long)]
     pub scene: Option<std::path::PathBuf>,
+    /// Draw the aspect map in the plane of two joints (`--map-axes`), the other joints at q0,
+    /// to this PNG (position robots): configurations in collision with `--scene` shaded dark
+    /// grey, this trajectory and the `--map-path` ones projected, each with its duration.
+    #[arg(long)]
+    pub map_png: Option<std::path::PathBuf>,
+    /// The two joints (1-based) of the `--map-png` plane.
+    #[arg(long, default_value = "1,2")]
+    pub map_axes: String,
+    /// Another trajectory to draw on `--map-png`: `LABEL=FILE`, FILE a trajectory.csv written
+    /// by `plan --out` (`_` in LABEL shows as a space); repeatable.
+    #[arg(long)]
+    pub map_path: Vec<String>,
     #[command(flatten)]
     pub opts: OcpOpts,
 }
@@ -217,6 +229,10 @@ fn pair(a: PairArgs) -> Result<ExitCode> {
     if let Some(dir) = &a.opts.out {
         write_outputs(Path::new(dir), &robot, &r, &summary, &s)?;
     }
+    if let Some(png) = &a.map_png {
+        let view = SliceView { axes: &a.map_axes, paths: &a.map_path, png };
+        collision_map_png(&robot, &q0, &qt, &r, cm.as_deref(), &s, &view)?;
+    }
     if let Some(f) = &a.export {
         let (p, z0) = ocp::build(&robot, &q0, &qt, None, &s);
         let v = super::ocpexport::problem_json(&p, &z0, &s, Some(&r));
@@ -268,14 +284,26 @@ fn print_human(r: &OcpResult) {
     println!("solve time  {:.1} ms ({:.1} ms in clarabel)", r.solve_ms, r.qp_ms);
     for b in &r.boundary {
         println!(
-            "boundary    {:?} at node {} (joint {:?}) violated by {:.3e}",
-            b.family, b.node, b.joint, b.amount
+            "boundary    {:?} at node {} (joint {:?}{}) violated by {:.3e}",
+            b.family,
+            b.node,
+            b.joint,
+            b.pair.as_ref().map(|p| format!(", pair {p}")).unwrap_or_default(),
+            b.amount
         );
     }
     for v in &r.violated {
         println!(
-            "violated    {:?}: {} rows, max {:.3e}, at nodes/intervals {:?}",
-            v.family, v.rows, v.max_violation, v.nodes
+            "violated    {:?}: {} rows, max {:.3e}, at nodes/intervals {:?}{}",
+            v.family,
+            v.rows,
+            v.max_violation,
+            v.nodes,
+            if v.pairs.is_empty() {
+                String::new()
+            } else {
+                format!(", blocking pairs: {}", v.pairs.join("; "))
+            }
         );
     }
     if let Some(v) = &r.verification {
@@ -477,6 +505,11 @@ fn report_plan(
                 "verification_failed": p.result.verification.as_ref().map(|v| v.failed.clone()),
                 "violated": p.result.violated.iter().map(|v| format!("{:?}", v.family)).collect::<Vec<_>>(),
                 "lower_bound": p.lower_bound, "copy_of": p.copy_of, "ipm_iterations": p.result.ipm_iterations,
+                "violated_pairs": p.result.violated.iter().flat_map(|v| v.pairs.clone()).collect::<Vec<_>>(),
+                "boundary_pairs": p.result.boundary.iter().filter_map(|b| b.pair.clone()).collect::<Vec<_>>(),
+                "collision": p.result.collision.as_ref().map(|c| json!({
+                    "passed": c.passed, "min_distance": c.min_distance, "blocking_pair": c.blocking_pair,
+                })),
             })
         })
         .collect();
@@ -563,4 +596,220 @@ fn path_on_map(
     }];
     let settings = aspects::AspectSettings { eps: s.eps, ..aspects::AspectSettings::default() };
     draw_map(g, &pic, png, robot, &settings, markers, paths, " and the time-optimal path")
+}
+
+/// What `plan pair --map-png` draws.
+struct SliceView<'a> {
+    axes: &'a str,
+    paths: &'a [String],
+    png: &'a Path,
+}
+
+/// A trajectory.csv: times and configurations.
+fn read_trajectory_csv(robot: &Robot, file: &str) -> Result<Vec<(f64, Vec<f64>)>> {
+    let text = std::fs::read_to_string(file).with_context(|| format!("--map-path: cannot read `{file}`"))?;
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
+    let col = |name: &str| -> Result<usize> {
+        head.iter()
+            .position(|h| h.trim() == name)
+            .with_context(|| format!("--map-path `{file}`: no column `{name}`"))
+    };
+    let it = col("t")?;
+    let iq: Vec<usize> = (1..=robot.dof()).map(|i| col(&format!("q{i}"))).collect::<Result<_>>()?;
+    let mut out = Vec::new();
+    for (k, line) in lines.enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let v: Vec<&str> = line.split(',').collect();
+        let num = |i: usize| -> Result<f64> {
+            v.get(i).and_then(|x| x.trim().parse::<f64>().ok()).with_context(|| {
+                format!("--map-path `{file}`: line {}: column {} is not a number", k + 2, i + 1)
+            })
+        };
+        out.push((num(it)?, iq.iter().map(|&i| num(i)).collect::<Result<Vec<f64>>>()?));
+    }
+    anyhow::ensure!(out.len() >= 2, "--map-path `{file}`: fewer than two samples");
+    Ok(out)
+}
+
+/// `--map-png`: the aspect map of the relevant joints seen in the plane of two joints, the
+/// others at `q0`; pixels whose configuration collides dark grey; the trajectories projected.
+fn collision_map_png(
+    robot: &Robot,
+    q0: &[f64],
+    qt: &[f64],
+    r: &OcpResult,
+    cm: Option<&cuspidal::collision::CollisionModel>,
+    s: &OcpSettings,
+    v: &SliceView<'_>,
+) -> Result<()> {
+    use cuspidal::aspects::unionfind::NONE;
+    use cuspidal::aspects::AspectMap;
+    use cuspidal::plot::figures::{self, AspectFigure, LegendEntry, MapRaster, Marker, Polyline};
+    use rayon::prelude::*;
+    anyhow::ensure!(
+        robot.task == Task::Position,
+        "--map-png needs a position robot (an aspect grid of 3 joints)"
+    );
+    let ax = parse_list(v.axes, "--map-axes", false)?;
+    let (ja, jb) = match ax[..] {
+        [a, b]
+            if a >= 1.0
+                && b >= 1.0
+                && a != b
+                && a.fract() == 0.0
+                && b.fract() == 0.0
+                && (a as usize) <= robot.dof()
+                && (b as usize) <= robot.dof() =>
+        {
+            (a as usize - 1, b as usize - 1)
+        }
+        _ => bail!("--map-axes: two different joint numbers between 1 and {}, got `{}`", robot.dof(), v.axes),
+    };
+    let settings =
+        aspects::AspectSettings { eps: s.eps, resolution: vec![256], ..aspects::AspectSettings::default() };
+    let aspects::Aspects::Grid(g) = aspects::build(robot, &settings).context("building the aspect map")?
+    else {
+        bail!("--map-png: the aspect map is not a grid");
+    };
+    let (xr, yr) = (robot.sampling_range(ja), robot.sampling_range(jb));
+    let (nx, ny) = (500usize, 500usize);
+    const COLL: u32 = u32::MAX - 1;
+    let axes = g.axes().to_vec();
+    let ids: Vec<u32> = (0..nx * ny)
+        .into_par_iter()
+        .map(|p| {
+            let (iy, ix) = (p / nx, p % nx);
+            let mut q = q0.to_vec();
+            q[ja] = xr.0 + (ix as f64 + 0.5) * (xr.1 - xr.0) / nx as f64;
+            q[jb] = yr.0 + (iy as f64 + 0.5) * (yr.1 - yr.0) / ny as f64;
+            if cm.is_some_and(|m| !m.is_free(&q)) {
+                return COLL;
+            }
+            let x: Vec<f64> = axes
+                .iter()
+                .map(|a| {
+                    let (lo, span) = (a.lo, a.h * a.n as f64);
+                    let x = q[a.joint];
+                    if a.periodic {
+                        lo + (x - lo).rem_euclid(span)
+                    } else {
+                        x.clamp(lo, lo + span - 1e-12)
+                    }
+                })
+                .collect();
+            g.component_at(&x)
+        })
+        .collect();
+    let comps = g.components();
+    let mut count = std::collections::HashMap::<u32, usize>::new();
+    for &id in &ids {
+        *count.entry(id).or_default() += 1;
+    }
+    let mut shown: Vec<(u32, usize)> = count
+        .iter()
+        .filter(|(id, n)| **id != NONE && **id != COLL && **n * 500 >= ids.len())
+        .map(|(a, b)| (*a, *b))
+        .collect();
+    shown.sort_by_key(|&(id, n)| (std::cmp::Reverse(n), id));
+    let mut legend: Vec<LegendEntry> = shown
+        .iter()
+        .take(10)
+        .map(|&(id, n)| {
+            let c = &comps[id as usize];
+            LegendEntry {
+                id,
+                sign: c.sign,
+                label: format!(
+                    "#{} det J {} 0 ({:.0} % of picture)",
+                    id,
+                    if c.sign > 0 { ">" } else { "<" },
+                    100.0 * n as f64 / ids.len() as f64
+                ),
+            }
+        })
+        .collect();
+    if let Some(m) = cm {
+        legend.push(LegendEntry {
+            id: COLL,
+            sign: 0,
+            label: format!("in collision (scene `{}`)", m.scene_name),
+        });
+    }
+    let curves = cuspidal::aspects::workspace::singular_curves(robot, ja, jb, q0, xr, yr, 400, 400);
+    let proj = |q: &[f64]| (q[ja], q[jb]);
+    let mut paths = Vec::new();
+    let mut markers = vec![
+        Marker { x: q0[ja], y: q0[jb], label: "q0".into(), filled: true },
+        Marker { x: qt[ja], y: qt[jb], label: "qT".into(), filled: true },
+    ];
+    let mut hits = Vec::new();
+    let mut collide_note = |name: &str, qs: &[(f64, Vec<f64>)]| -> String {
+        let Some(m) = cm else { return String::new() };
+        match qs.iter().find_map(|(t, q)| m.first_collision(q).map(|p| (t, p))) {
+            Some((t, p)) => {
+                hits.push(format!("{name} hits at t = {t:.2} s:"));
+                hits.push(format!("  {}", m.pair_name(p)));
+                match m.pairs[p].b {
+                    cuspidal::collision::Other::Obstacle(o) => format!(" (hits `{}`)", m.obstacles[o].name),
+                    cuspidal::collision::Other::Body(_) => " (self-collision)".into(),
+                }
+            }
+            None => " (free)".into(),
+        }
+    };
+    if let Some(traj) = &r.trajectory {
+        let smp: Vec<(f64, Vec<f64>)> = traj.resample(robot, 10).into_iter().map(|x| (x.t, x.q)).collect();
+        paths.push(Polyline {
+            pieces: vec![smp.iter().map(|(_, q)| proj(q)).collect()],
+            label: format!("q0 -> qT, T = {:.3} s{}", traj.duration(), collide_note("q0 -> qT", &smp)),
+        });
+    }
+    for spec in v.paths {
+        let Some((label, file)) = spec.split_once('=') else {
+            bail!("--map-path: expected LABEL=FILE, got `{spec}`");
+        };
+        let smp = read_trajectory_csv(robot, file)?;
+        let t = smp.last().map(|x| x.0).unwrap_or(0.0);
+        let end = &smp.last().unwrap().1;
+        markers.push(Marker { x: end[ja], y: end[jb], label: label.replace('_', " "), filled: false });
+        paths.push(Polyline {
+            pieces: vec![smp.iter().map(|(_, q)| proj(q)).collect()],
+            label: format!(
+                "{}, T = {t:.3} s{}",
+                label.replace('_', " "),
+                collide_note(&label.replace('_', " "), &smp)
+            ),
+        });
+    }
+    let others: Vec<String> = (0..robot.dof())
+        .filter(|&j| j != ja && j != jb)
+        .map(|j| format!("q{} = {:.3}", j + 1, q0[j]))
+        .collect();
+    let fig = AspectFigure {
+        title: format!("{}: aspects and collisions, q{}-q{} plane", robot.name, ja + 1, jb + 1),
+        x_label: format!("q{} [rad]", ja + 1),
+        y_label: format!("q{} [rad]", jb + 1),
+        raster: MapRaster { x_range: xr, y_range: yr, nx, ny, ids: &ids },
+        components: legend,
+        curves: &curves,
+        markers,
+        paths,
+        note: [
+            vec![
+                format!("robot {}", robot.name),
+                format!("slice: {} (q0)", others.join(", ")),
+                "paths: projections of the".into(),
+                "  re-integrated trajectories".into(),
+                format!("q0 -> qT: {}", r.status.as_str()),
+                format!("eps = {:e}", s.eps),
+            ],
+            hits,
+        ]
+        .concat(),
+    };
+    figures::aspect_map(v.png, &fig).context("writing --map-png")?;
+    Ok(())
 }

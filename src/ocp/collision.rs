@@ -34,6 +34,7 @@
 
 use super::verify::Sample;
 use crate::collision::CollisionModel;
+use crate::kinematics;
 use serde::Serialize;
 
 /// Result of [`verify_collision`].
@@ -51,6 +52,19 @@ pub struct CollisionCheck {
     pub blocking_t: Option<f64>,
     /// Samples checked.
     pub samples: usize,
+    /// Every pair's smallest exact distance over the samples, closest first.
+    pub pairs: Vec<PairMinDistance>,
+}
+
+/// The smallest distance of one pair over the samples of [`verify_collision`].
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct PairMinDistance {
+    /// Pair name, e.g. ``link 1 capsule 0 / obstacle `ball` ``.
+    pub pair: String,
+    /// Smallest exact distance at the samples (m, 0 when touching or penetrating).
+    pub min_distance: f64,
+    /// Time of that distance (s).
+    pub t: f64,
 }
 
 /// Check the trajectory samples against the collision model (see the module docs).
@@ -62,12 +76,22 @@ pub fn verify_collision(cm: &CollisionModel, samples: &[Sample]) -> CollisionChe
         blocking_pair: None,
         blocking_t: None,
         samples: samples.len(),
+        pairs: Vec::new(),
     };
+    let np = cm.pairs.len();
+    let mut pair_min = vec![(f64::INFINITY, 0.0); np];
     for (i, s) in samples.iter().enumerate() {
-        if let Ok((d, _)) = cm.clearance(&s.q) {
-            if d < out.min_distance {
-                out.min_distance = d;
-                out.min_distance_t = s.t;
+        if s.q.len() == cm.robot().dof() {
+            let placed = cm.place(&kinematics::forward(cm.robot(), &s.q));
+            for (p, m) in pair_min.iter_mut().enumerate() {
+                let d = cm.pair_distance(p, &placed);
+                if d < m.0 {
+                    *m = (d, s.t);
+                }
+                if d < out.min_distance {
+                    out.min_distance = d;
+                    out.min_distance_t = s.t;
+                }
             }
         }
         if out.passed {
@@ -87,5 +111,11 @@ pub fn verify_collision(cm: &CollisionModel, samples: &[Sample]) -> CollisionChe
             }
         }
     }
+    let mut order: Vec<usize> = (0..np).collect();
+    order.sort_by(|&a, &b| pair_min[a].0.total_cmp(&pair_min[b].0));
+    out.pairs = order
+        .into_iter()
+        .map(|p| PairMinDistance { pair: cm.pair_name(p), min_distance: pair_min[p].0, t: pair_min[p].1 })
+        .collect();
     out
 }

@@ -28,7 +28,8 @@ pub struct MapRaster<'a> {
 pub struct LegendEntry {
     /// Component id.
     pub id: u32,
-    /// Sign of `det J` (+1 / -1): picks the colour family.
+    /// Sign of `det J` (+1 / -1): picks the colour family; 0 for a region that is not an
+    /// aspect (drawn dark grey, e.g. configurations in collision).
     pub sign: i8,
     /// Legend text.
     pub label: String,
@@ -115,7 +116,10 @@ fn component_colors(entries: &[LegendEntry]) -> Vec<RGBColor> {
     entries
         .iter()
         .map(|e| {
-            if e.sign > 0 {
+            if e.sign == 0 {
+                // not an aspect: a region shaded for another reason (e.g. in collision)
+                RGBColor(95, 95, 95)
+            } else if e.sign > 0 {
                 p += 1;
                 POS_COLORS[(p - 1) % POS_COLORS.len()]
             } else {
