@@ -483,3 +483,28 @@ fn cli_bad_scene_is_a_clear_error() {
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("/nonexistent/s.toml"), "{err}");
 }
+
+/// Pair pruning (`collision_prune`, default on) is exact: on the collision_amc return
+/// q_b1 -> q_a2 it leaves some far pairs out of the SQP (`collision_pruned > 0`) and gives the
+/// same `optimal` trajectory as the OCP with every pair (`T` within 1e-6 s; the collision
+/// check, over every pair, passes with the same minimum distance within 1e-6 m).
+#[test]
+fn ocp_pair_pruning_gives_the_unpruned_result() {
+    use cuspidal::ocp::{self, Connection, OcpSettings, OcpStatus};
+    let r = robot::load("nonorth3r").unwrap();
+    let cm = block_scene(&r);
+    let (qb1, qa2) = ([0.3, 5.083185, 1.9], [-1.674004, 2.13356, 1.258117]);
+    let s = OcpSettings::default();
+    let pruned = ocp::solve_pair_with_collision(&r, &qb1, &qa2, Connection::Straight, &s, Some(&cm)).unwrap();
+    let full_s = OcpSettings { collision_prune: false, ..OcpSettings::default() };
+    let full =
+        ocp::solve_pair_with_collision(&r, &qb1, &qa2, Connection::Straight, &full_s, Some(&cm)).unwrap();
+    assert_eq!(pruned.status, OcpStatus::Optimal);
+    assert_eq!(full.status, OcpStatus::Optimal);
+    assert!(pruned.collision_pruned.unwrap_or(0) > 0, "{:?}", pruned.collision_pruned);
+    assert!((pruned.t.unwrap() - full.t.unwrap()).abs() < 1e-6, "{:?} {:?}", pruned.t, full.t);
+    let (a, b) = (pruned.collision.unwrap(), full.collision.unwrap());
+    assert!(a.passed && b.passed);
+    assert_eq!(a.pairs.len(), cm.pairs.len());
+    assert!((a.min_distance - b.min_distance).abs() < 1e-6);
+}

@@ -30,7 +30,16 @@
 //! can still end with a jump between the new points after the last round. The price is an
 //! extra clearance `h b_p` near obstacles (about 6 cm for the 3R at `h` = 0.04 s, 3 interior
 //! points: conservative, as it assumes every joint at full speed). This dense check stays as
-//! the certificate of `optimal` (it also covers the rest-to-rest end pieces).
+//! the certificate of `optimal` (it also covers the rest-to-rest end pieces). A tighter bound
+//! with the point's own velocity `|qd_j|` in place of `qd_max_j` was tried: the SQP then ended
+//! `max_iter` instead of `infeasible` on the blocked tests (the bound is non-convex in `qd`), so
+//! the velocity-limit form is kept.
+//!
+//! # Pair pruning
+//! Pairs that stay far apart along the initial guess are left out of the SQP
+//! (`collision_prune`); after the solve they must be inactive at every constrained point of the
+//! solution (their rows would have been constant there), else the OCP is solved again with
+//! every pair, so pruning never changes the result. This check covers every pair.
 
 use super::verify::Sample;
 use crate::collision::CollisionModel;

@@ -168,6 +168,11 @@ pub struct OcpResult {
     /// with a collision model, see [`solve_pair_with_collision`]).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub collision: Option<collision::CollisionCheck>,
+    /// Collision pairs left out of the SQP by [`OcpSettings::collision_prune`] (and shown
+    /// inactive along the solution); `Some(0)` when the check failed and the OCP was solved
+    /// again with every pair; `None` when nothing was pruned.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub collision_pruned: Option<usize>,
 }
 
 impl OcpResult {
@@ -189,6 +194,7 @@ impl OcpResult {
             trajectory: None,
             qp_solver_reused: true,
             collision: None,
+            collision_pruned: None,
         }
     }
 }
@@ -305,6 +311,110 @@ pub fn solve_pair_with_collision(
         Connection::Straight => None,
     };
     let t0 = Instant::now();
+    let Some(model) = cm else { return Ok(solve_built(robot, q0, qt, path, s, None, t0)) };
+    if !s.collision_prune {
+        return Ok(solve_built(robot, q0, qt, path, s, Some(model), t0));
+    }
+    let (kept, reduced) = prune_pairs(robot, q0, qt, path, s, model);
+    if kept.len() == model.pairs.len() {
+        return Ok(solve_built(robot, q0, qt, path, s, Some(model), t0));
+    }
+    let mut r = solve_built(robot, q0, qt, path, s, Some(&reduced), t0);
+    let pruned_ok =
+        r.trajectory.as_ref().is_none_or(|traj| pruned_pairs_inactive(robot, s, model, &kept, traj));
+    if !pruned_ok {
+        r = solve_built(robot, q0, qt, path, s, Some(model), t0);
+        r.collision_pruned = Some(0);
+        return Ok(r);
+    }
+    // the collision check covers every pair, pruned or not
+    if let Some(traj) = &r.trajectory {
+        let c = collision::verify_collision(model, &traj.resample(robot, s.verify_substeps));
+        if r.status == OcpStatus::Optimal && !c.passed {
+            r.status = OcpStatus::VerificationFailed;
+        }
+        r.collision = Some(c);
+    }
+    r.collision_pruned = Some(model.pairs.len() - kept.len());
+    r.solve_ms = t0.elapsed().as_secs_f64() * 1e3;
+    Ok(r)
+}
+
+/// Motion-bound rates `b_p` (m/s) of every pair of `model` for the settings `s` (see
+/// [`transcription::CollisionRows`]; zeros without the motion bound).
+fn pair_rates(robot: &crate::robot::Robot, s: &OcpSettings, model: &CollisionModel) -> Vec<f64> {
+    let m = if s.collision_interior { s.interior_points } else { 0 };
+    let qd: Vec<f64> = robot.joints.iter().map(|j| j.limits.qd_max).collect();
+    let cover = 1.0 / (2.0 * (m + 1) as f64);
+    (0..model.pairs.len())
+        .map(|p| if s.collision_motion_bound { cover * model.pair_speed(p, &qd) } else { 0.0 })
+        .collect()
+}
+
+/// The pairs to keep in the SQP (see [`OcpSettings::collision_prune`]) and the model reduced
+/// to them.
+fn prune_pairs(
+    robot: &crate::robot::Robot,
+    q0: &[f64],
+    qt: &[f64],
+    path: Option<&[Vec<f64>]>,
+    s: &OcpSettings,
+    model: &CollisionModel,
+) -> (Vec<usize>, CollisionModel) {
+    let (p, z0) = build(robot, q0, qt, path, s);
+    let h = p.h(&z0);
+    let traj = Trajectory::from_z(&p, &z0);
+    let samples = traj.resample(robot, s.interior_points + 1);
+    let rates = pair_rates(robot, s, model);
+    let unit = vec![1.0; robot.dof()];
+    let act = s.collision_activation.max(s.collision_d_min.max(model.margin + 1e-3) + 1e-3);
+    let mut dmin = vec![f64::INFINITY; model.pairs.len()];
+    for sm in &samples {
+        let placed = model.place(&crate::kinematics::forward(robot, &sm.q));
+        for (pi, d) in dmin.iter_mut().enumerate() {
+            *d = d.min(model.pair_distance(pi, &placed));
+        }
+    }
+    let kept: Vec<usize> = (0..model.pairs.len())
+        .filter(|&pi| {
+            dmin[pi] <= act + 2.0 * h * rates[pi] + s.collision_prune_reserve * model.pair_speed(pi, &unit)
+        })
+        .collect();
+    let mut reduced = model.clone();
+    reduced.pairs = kept.iter().map(|&pi| model.pairs[pi].clone()).collect();
+    (kept, reduced)
+}
+
+/// Whether every pair of `model` not in `kept` has its effective clearance `d - h b_p` above
+/// the activation distance at every constrained point (nodes and interior points) of `traj`,
+/// so its rows would have been constant there.
+fn pruned_pairs_inactive(
+    robot: &crate::robot::Robot,
+    s: &OcpSettings,
+    model: &CollisionModel,
+    kept: &[usize],
+    traj: &Trajectory,
+) -> bool {
+    let rates = pair_rates(robot, s, model);
+    let act = s.collision_activation.max(s.collision_d_min.max(model.margin + 1e-3) + 1e-3);
+    let sub = if s.collision_interior { s.interior_points + 1 } else { 1 };
+    let pruned: Vec<usize> = (0..model.pairs.len()).filter(|p| !kept.contains(p)).collect();
+    traj.resample(robot, sub).iter().all(|sm| {
+        let placed = model.place(&crate::kinematics::forward(robot, &sm.q));
+        pruned.iter().all(|&pi| model.pair_distance(pi, &placed) - traj.h * rates[pi] > act)
+    })
+}
+
+/// Build, check the boundary, solve and verify (the body of [`solve_pair_with_collision`]).
+fn solve_built(
+    robot: &crate::robot::Robot,
+    q0: &[f64],
+    qt: &[f64],
+    path: Option<&[Vec<f64>]>,
+    s: &OcpSettings,
+    cm: Option<&CollisionModel>,
+    t0: Instant,
+) -> OcpResult {
     let (p, z0) = build_with_collision(robot, q0, qt, path, s, cm);
     let t_guess = p.h(&z0) * p.nint as f64;
     let boundary = p.check_boundary();
@@ -313,7 +423,7 @@ pub fn solve_pair_with_collision(
         r.boundary = boundary;
         r.t_guess = Some(t_guess);
         r.solve_ms = t0.elapsed().as_secs_f64() * 1e3;
-        return Ok(r);
+        return r;
     }
     let out = sqp::solve(&p, z0, s);
     let traj = Trajectory::from_z(&p, &out.z);
@@ -327,7 +437,7 @@ pub fn solve_pair_with_collision(
         SqpStatus::MaxIter => OcpStatus::MaxIter,
         SqpStatus::NumericalError => OcpStatus::NumericalError,
     };
-    Ok(OcpResult {
+    OcpResult {
         status,
         t: Some(traj.duration()),
         t_guess: Some(t_guess),
@@ -344,5 +454,6 @@ pub fn solve_pair_with_collision(
         trajectory: Some(traj),
         qp_solver_reused: out.solver_reused,
         collision: coll,
-    })
+        collision_pruned: None,
+    }
 }

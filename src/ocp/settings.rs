@@ -67,6 +67,16 @@ pub struct OcpSettings {
     /// an obstacle between two constrained points. Default true; `false` gives the plain
     /// point-wise rows.
     pub collision_motion_bound: bool,
+    /// Leave out of the SQP the pairs that stay far from each other along the initial guess:
+    /// farther than `collision_activation` plus twice the guess's motion bound plus
+    /// `collision_prune_reserve` times the pair's lever arms. Exact, not a heuristic: after the
+    /// solve every pruned pair must be inactive (effective clearance above the activation
+    /// distance) at every constrained point of the solution, where its rows would have been
+    /// constant; otherwise the OCP is solved again with every pair. Default true.
+    pub collision_prune: bool,
+    /// Joint motion (rad) the pruning allows the solution to make away from the guess before a
+    /// pair must be kept. Default 0.05.
+    pub collision_prune_reserve: f64,
     // --- SQP ---
     /// Feasibility tolerance: largest scaled constraint violation accepted at `optimal`
     /// (dynamics rows in rad, rad/s / qd_max, rad/s^2 / qdd_max; torques / tau_max;
@@ -164,6 +174,8 @@ impl Default for OcpSettings {
             collision_activation: 0.1,
             collision_interior: true,
             collision_motion_bound: true,
+            collision_prune: true,
+            collision_prune_reserve: 0.05,
             tol_feas: 1e-7,
             tol_opt: 1e-7,
             tol_step: 1e-9,
@@ -234,6 +246,9 @@ impl OcpSettings {
         }
         if !(self.collision_d_min >= 0.0 && self.collision_d_min.is_finite()) {
             return bad("collision_d_min", self.collision_d_min, "must be >= 0 and finite");
+        }
+        if !(self.collision_prune_reserve >= 0.0 && self.collision_prune_reserve.is_finite()) {
+            return bad("collision_prune_reserve", self.collision_prune_reserve, "must be >= 0 and finite");
         }
         if !(self.collision_activation > self.collision_d_min && self.collision_activation.is_finite()) {
             return bad(
