@@ -508,3 +508,26 @@ fn ocp_pair_pruning_gives_the_unpruned_result() {
     assert_eq!(a.pairs.len(), cm.pairs.len());
     assert!((a.min_distance - b.min_distance).abs() < 1e-6);
 }
+
+/// `plan::amc_with` passes the collision model to every OCP: from q_a2 the other IKS of its
+/// point in the same aspect are q_a1 and its `2 pi` copies, all inside the ball, so without an
+/// aspect map every pair is `infeasible` before solving (no OCP runs), its boundary violation
+/// naming the ball, and there is no winner.
+#[test]
+fn plan_amc_with_collision_model_rejects_goals_in_the_ball() {
+    use cuspidal::ocp::{Family, OcpSettings, OcpStatus};
+    use cuspidal::plan::{amc_with, PlanOptions};
+    let r = robot::load("nonorth3r").unwrap();
+    let cm = Arc::new(block_scene(&r));
+    let qa2 = [-1.674004, 2.13356, 1.258117];
+    let opts = PlanOptions { collision: Some(cm), ..Default::default() };
+    let rep = amc_with(&r, &qa2, None, &PathSettings::default(), &OcpSettings::default(), &opts).unwrap();
+    assert!(!rep.pairs.is_empty());
+    assert!(rep.best.is_none());
+    for p in &rep.pairs {
+        assert_eq!(p.result.status, OcpStatus::Infeasible, "{:?}", p.qt);
+        let b =
+            p.result.boundary.iter().find(|b| b.family == Family::Collision).expect("collision at the goal");
+        assert!(b.pair.as_deref().unwrap().contains("ball"), "{b:?}");
+    }
+}
