@@ -10,14 +10,40 @@
 //! With [`super::solve_pair_with_collision`] the SQP also carries the linearised
 //! signed-distance rows `d(q) >= d_min` of every pair at the nodes and the interior points
 //! ([`super::transcription::CollisionRows`], gradient [`CollisionModel::distance_gradient`]) and
-//! `optimal` requires this check to pass. The rows are point-wise: when an obstacle blocks every
-//! way, the SQP can stretch `T` until a link jumps over the obstacle between two constrained
-//! points; this check then fails (`verification_failed`, naming the pair) rather than the solve
-//! reporting `infeasible`. A conservative per-interval motion bound (as in
-//! [`CollisionModel::check_segment`]) would close that gap; it is not implemented yet.
+//! `optimal` requires this check to pass.
+//!
+//! # Why a blocked motion is `infeasible`, not tunnelled
+//! Point-wise rows alone are not enough: when an obstacle blocks every way, the SQP can stretch
+//! `T` until a link jumps over the obstacle between two constrained points (observed: the thin
+//! plate of `tests/collision.rs` at `T` = 44 s). The rows therefore carry a conservative motion
+//! bound (setting `collision_motion_bound`, default on, remedy (b) of issue 7): at every
+//! constrained point `d_p(q) >= d_min + h b_p`, where `h b_p` bounds how much pair `p`'s distance
+//! can change within half the gap to the neighbouring points (`h / (2 (m + 1))`) at the
+//! velocity limits (`b_p = sum_j c_pj qd_max_j / (2 (m + 1))`, `c_pj` the lever arms of the
+//! segment check). Every instant lies within that half-gap of a constrained point, so any
+//! iterate that satisfies the rows (and `|qd| <= qd_max`, which the verification checks) keeps
+//! `d >= d_min > 0` *continuously*; a link can only reach the other side of an obstacle by
+//! passing through a configuration with `d < d_min`, which violates some row. With no
+//! collision-free motion the SQP thus ends at a local minimiser of the violation: `infeasible`,
+//! and [`super::Violated::pairs`] names the blocking pairs. This is preferred over refinement
+//! rounds (add points where the dense check failed, re-solve), which cost a solve per round and
+//! can still end with a jump between the new points after the last round. The price is an
+//! extra clearance `h b_p` near obstacles (about 6 cm for the 3R at `h` = 0.04 s, 3 interior
+//! points: conservative, as it assumes every joint at full speed). This dense check stays as
+//! the certificate of `optimal` (it also covers the rest-to-rest end pieces). A tighter bound
+//! with the point's own velocity `|qd_j|` in place of `qd_max_j` was tried: the SQP then ended
+//! `max_iter` instead of `infeasible` on the blocked tests (the bound is non-convex in `qd`), so
+//! the velocity-limit form is kept.
+//!
+//! # Pair pruning
+//! Pairs that stay far apart along the initial guess are left out of the SQP
+//! (`collision_prune`); after the solve they must be inactive at every constrained point of the
+//! solution (their rows would have been constant there), else the OCP is solved again with
+//! every pair, so pruning never changes the result. This check covers every pair.
 
 use super::verify::Sample;
 use crate::collision::CollisionModel;
+use crate::kinematics;
 use serde::Serialize;
 
 /// Result of [`verify_collision`].
@@ -35,6 +61,19 @@ pub struct CollisionCheck {
     pub blocking_t: Option<f64>,
     /// Samples checked.
     pub samples: usize,
+    /// Every pair's smallest exact distance over the samples, closest first.
+    pub pairs: Vec<PairMinDistance>,
+}
+
+/// The smallest distance of one pair over the samples of [`verify_collision`].
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct PairMinDistance {
+    /// Pair name, e.g. ``link 1 capsule 0 / obstacle `ball` ``.
+    pub pair: String,
+    /// Smallest exact distance at the samples (m, 0 when touching or penetrating).
+    pub min_distance: f64,
+    /// Time of that distance (s).
+    pub t: f64,
 }
 
 /// Check the trajectory samples against the collision model (see the module docs).
@@ -46,12 +85,22 @@ pub fn verify_collision(cm: &CollisionModel, samples: &[Sample]) -> CollisionChe
         blocking_pair: None,
         blocking_t: None,
         samples: samples.len(),
+        pairs: Vec::new(),
     };
+    let np = cm.pairs.len();
+    let mut pair_min = vec![(f64::INFINITY, 0.0); np];
     for (i, s) in samples.iter().enumerate() {
-        if let Ok((d, _)) = cm.clearance(&s.q) {
-            if d < out.min_distance {
-                out.min_distance = d;
-                out.min_distance_t = s.t;
+        if s.q.len() == cm.robot().dof() {
+            let placed = cm.place(&kinematics::forward(cm.robot(), &s.q));
+            for (p, m) in pair_min.iter_mut().enumerate() {
+                let d = cm.pair_distance(p, &placed);
+                if d < m.0 {
+                    *m = (d, s.t);
+                }
+                if d < out.min_distance {
+                    out.min_distance = d;
+                    out.min_distance_t = s.t;
+                }
             }
         }
         if out.passed {
@@ -71,5 +120,11 @@ pub fn verify_collision(cm: &CollisionModel, samples: &[Sample]) -> CollisionChe
             }
         }
     }
+    let mut order: Vec<usize> = (0..np).collect();
+    order.sort_by(|&a, &b| pair_min[a].0.total_cmp(&pair_min[b].0));
+    out.pairs = order
+        .into_iter()
+        .map(|p| PairMinDistance { pair: cm.pair_name(p), min_distance: pair_min[p].0, t: pair_min[p].1 })
+        .collect();
     out
 }
