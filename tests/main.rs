@@ -4,6 +4,7 @@ mod aspects;
 mod collision;
 mod common;
 mod dynamics;
+mod experiment;
 mod ik;
 mod ocp;
 mod robot;

@@ -6,7 +6,9 @@
 //! each writing into its own directory (`{out}`) inside a staging directory
 //! `results/.<name>.staging/`, with its stdout and stderr captured. When all jobs have run, the
 //! staging directory replaces `results/<name>/` in one rename, so a crash never leaves a
-//! half-written results tree. Exit code 1 when any job failed.
+//! half-written results tree. A hand-written `README.md` of the old results directory is kept.
+//! A job fails when its exit code differs from its `expect_exit` (default 0). Exit code 1 when
+//! any job failed.
 
 use anyhow::{Context, Result};
 use clap::{Args, Parser};
@@ -71,14 +73,18 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         };
         write_atomic(&out.join("stdout.txt"), &stdout)?;
         write_atomic(&out.join("stderr.txt"), &stderr)?;
-        let ok = code == 0;
+        let ok = code == j.expect_exit;
         if !ok {
             failed += 1;
         }
         eprintln!(
             "[{}] {} in {:.1} s",
             j.name,
-            if ok { "ok".to_string() } else { format!("FAILED (exit {code})") },
+            if ok {
+                format!("ok (exit {code})")
+            } else {
+                format!("FAILED (exit {code}, expected {})", j.expect_exit)
+            },
             secs
         );
         let stdout_json: Option<serde_json::Value> = serde_json::from_slice(&stdout).ok();
@@ -86,6 +92,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
             "name": j.name,
             "command": words.join(" ").replace(&staging.display().to_string(), &final_dir.display().to_string()),
             "exit_code": code,
+            "expect_exit": j.expect_exit,
             "ok": ok,
             "seconds": secs,
             "result": stdout_json,
@@ -106,6 +113,11 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     // Paths inside job outputs that mention the staging directory are left as they are; the
     // summary records the final paths.
     if final_dir.exists() {
+        let readme = final_dir.join("README.md");
+        if readme.is_file() && !staging.join("README.md").exists() {
+            std::fs::copy(&readme, staging.join("README.md"))
+                .with_context(|| format!("keeping {}", readme.display()))?;
+        }
         let old = a.results.join(format!(".{}.old", cfg.name));
         if old.exists() {
             std::fs::remove_dir_all(&old)?;

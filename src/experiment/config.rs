@@ -59,6 +59,11 @@ pub struct Job {
     pub name: String,
     /// The `cuspidal` command line, without the program name; `{out}` and `{vars}` expand.
     pub command: String,
+    /// Exit code that counts as success (default 0). A job that demonstrates a negative answer
+    /// (`infeasible`, `not_connected`, ... exit 1) sets `expect_exit = 1`; it then fails when
+    /// the command exits 0 (or 2: bad input).
+    #[serde(default)]
+    pub expect_exit: i32,
 }
 
 /// An experiment file.
