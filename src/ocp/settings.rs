@@ -105,9 +105,21 @@ pub struct OcpSettings {
     /// Try one second-order correction when a step is rejected (against the Maratos effect).
     /// Default true.
     pub second_order_correction: bool,
+    /// Before the second-order-correction QP of a rejected step, try a QP-free correction: the
+    /// minimum-norm projection (scaled variables, `h` fixed) of the trial point back onto the
+    /// dynamics rows and the inequality rows active in the QP step or violated, with the
+    /// current Jacobian (one sparse LDL). Default true (on the nonorth3r bench pair at N = 50:
+    /// 21 instead of 27 QPs at `qp_tol = 1e-8`, 14 at `qp_tol = 1e-10`).
+    pub soc_projection: bool,
+    /// Newton steps of that projection (each re-evaluates the constraints). Default 2.
+    pub soc_projection_steps: usize,
     /// Maximum interior-point iterations of each clarabel QP. Default 200.
     pub qp_max_iter: u32,
-    /// Tolerance of each clarabel QP (its duality-gap and feasibility tolerances). Default 1e-8.
+    /// Tolerance of each clarabel QP (its duality-gap and feasibility tolerances). Default
+    /// 1e-10: with 1e-8 the QP objective (hence the predicted decrease) is only accurate to
+    /// about `1e-8 * rho`, the steps wander in the nearly flat jerk directions near the
+    /// optimum and the SQP needs 5-10 more QPs to meet `tol_opt` (nonorth3r bench pair at
+    /// N = 50: 21 QPs / 390 IPM iterations at 1e-8, 14 / 291 at 1e-10).
     pub qp_tol: f64,
     /// Loosen the QP tolerance while far from convergence: `1e-2` times the larger of the last
     /// predicted relative merit decrease and the violation, within `[qp_tol, 1e-5]`, never
@@ -171,8 +183,10 @@ impl Default for OcpSettings {
             hess_damping: 1e-6,
             sing_curvature: true,
             second_order_correction: true,
+            soc_projection: true,
+            soc_projection_steps: 2,
             qp_max_iter: 200,
-            qp_tol: 1e-8,
+            qp_tol: 1e-10,
             qp_tol_adaptive: false,
             qp_refine_max_iter: 2,
             qp_hard_dynamics: true,
@@ -256,6 +270,9 @@ impl OcpSettings {
             return bad("hess_damping", self.hess_damping, "must be >= 0 and finite");
         }
         pos("qp_tol", self.qp_tol)?;
+        if self.soc_projection_steps > 10 {
+            return bad("soc_projection_steps", self.soc_projection_steps as f64, "at most 10");
+        }
         if self.nonmonotone > 50 {
             return bad("nonmonotone", self.nonmonotone as f64, "at most 50");
         }

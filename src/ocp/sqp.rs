@@ -18,8 +18,12 @@
 //!
 //! *Globalisation*: a trust region on the l1 merit `phi = f + rho * sum violation`, accepting a
 //! step when `ared / pred >= tr_eta` (nonmonotone: `ared` measured from the largest merit of the
-//! last `nonmonotone` accepted iterates), with one second-order correction (constraints re-centred
-//! at `z + d`) before a rejection. *Penalty*: when the QP cannot reduce the linearised
+//! last `nonmonotone` accepted iterates). Before a rejection two second-order corrections are
+//! tried: first a QP-free one, the minimum-norm projection of `z + d` back onto the dynamics
+//! and QP-active rows (`J_A dz = -c_A(z + d)`, one sparse LDL; see `Projector`), which removes
+//! the second-order defects of the bilinear `h u`, `h qd`, ... terms of the integrator chain
+//! that made most early steps fail; then the classical one (the QP with constraints re-centred
+//! at `z + d`). *Penalty*: when the QP cannot reduce the linearised
 //! violation to half the current violation (and to `tol_feas`), `rho` is raised tenfold (up to `rho_max`) and the
 //! QP re-solved. *Statuses*: `optimal` when the violation is below `tol_feas` and the predicted
 //! merit decrease below `tol_opt` (or the step below `tol_step`); `infeasible` when a
@@ -400,6 +404,63 @@ pub fn violated_families(p: &Problem, c: &[f64], tol: f64) -> Vec<Violated> {
     out
 }
 
+/// Second-order correction without a QP: the minimum-norm step `dz = argmin |S^-1 dz|^2`
+/// subject to `J_A dz = -c_A(z + d)` on the rows `A` (all dynamics rows, the inequality rows
+/// active in the QP step or violated at the trial point), with the Jacobian at `z`, over the
+/// state and jerk variables (the interval lengths `h_k` stay, so the linear linking rows
+/// remain satisfied; variables at a bound stay too). One sparse LDL of the quasi-definite
+/// `[S^-2, J'; J, -delta I]` (fixed pattern; rows outside `A` get zero entries and a unit
+/// diagonal).
+struct Projector {
+    /// Jacobian entries `(triplet position in the Jacobian, row)` on non-h columns.
+    entries: Vec<(usize, usize)>,
+    nv: usize,
+    m: usize,
+    w: Vec<f64>,
+    kkt: Csc,
+}
+
+impl Projector {
+    fn new(p: &Problem, jac_pat: &[(usize, usize)], scale: &[f64]) -> Self {
+        let nv = p.nv();
+        let m = p.m_nl();
+        let mut is_h = vec![false; nv];
+        for k in 0..p.nint {
+            is_h[p.ih(k)] = true;
+        }
+        let keep: Vec<usize> = (0..jac_pat.len()).filter(|&t| !is_h[jac_pat[t].1]).collect();
+        // upper triangle: diagonal of the variables, J' block (col nv + r), diagonal of the rows
+        let mut trip: Vec<(usize, usize)> = (0..nv).map(|i| (i, i)).collect();
+        trip.extend(keep.iter().map(|&t| (jac_pat[t].1, nv + jac_pat[t].0)));
+        trip.extend((0..m).map(|r| (nv + r, nv + r)));
+        let kkt = Csc::new(nv + m, nv + m, &trip);
+        let w = (0..nv).map(|i| if is_h[i] { 1e10 } else { 1.0 / (scale[i] * scale[i]) }).collect();
+        let entries = keep.iter().map(|&t| (t, jac_pat[t].0)).collect();
+        Projector { entries, nv, m, w, kkt }
+    }
+
+    /// The correction for residuals `c` on rows `rows` (others ignored), Jacobian values `jac`
+    /// (in [`Problem::jac_pattern`] order), variables `fixed` kept; `None` when the
+    /// factorisation fails.
+    fn correction(&self, jac: &[f64], c: &[f64], rows: &[bool], fixed: &[bool]) -> Option<Vec<f64>> {
+        use clarabel::qdldl::{QDLDLFactorisation, QDLDLSettingsBuilder};
+        let mut vals: Vec<f64> =
+            self.w.iter().zip(fixed).map(|(&w, &f)| if f { w * 1e10 } else { w }).collect();
+        vals.extend(self.entries.iter().map(|&(t, r)| if rows[r] { jac[t] } else { 0.0 }));
+        vals.extend(rows.iter().map(|&a| if a { -1e-10 } else { -1.0 }));
+        let nz = self.kkt.values(&vals);
+        let mut signs = vec![1i8; self.nv];
+        signs.extend(std::iter::repeat_n(-1i8, self.m));
+        let opts = QDLDLSettingsBuilder::default().Dsigns(signs).build().ok()?;
+        let mut f = QDLDLFactorisation::new(&self.kkt.matrix(nz), Some(opts)).ok()?;
+        let mut b = vec![0.0; self.nv];
+        b.extend(c.iter().zip(rows).map(|(v, &a)| if a { -v } else { 0.0 }));
+        f.solve(&mut b);
+        b.truncate(self.nv);
+        b.iter().all(|v| v.is_finite()).then_some(b)
+    }
+}
+
 struct QpSol {
     x: Vec<f64>,
     z: Vec<f64>,
@@ -431,6 +492,7 @@ pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
     }
     let mut hard_ok = true;
     let nv = qp.nv;
+    let proj = Projector::new(p, &qp.jac_pat, &qp.scale);
     let m_nl = p.m_nl();
     let mut y = vec![0.0; m_nl];
     let mut e: Eval = p.eval(&z);
@@ -622,6 +684,46 @@ pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
         let mut step_y = so.z.clone();
         if s.verbose {
             eprintln!("      ratio {:.3e} (monotone {:.3e})", ratio, (phi - phit) / pred);
+        }
+        if ratio < s.tr_eta && s.soc_projection && pred > 0.0 {
+            // cheap correction first: restore the dynamics and active rows at z + d by a
+            // minimum-norm projection with the Jacobian at z (no QP solve)
+            let t2 = Instant::now();
+            let mut zp = zt.clone();
+            let mut cp = ct.clone();
+            let mut fp = ft;
+            // rows active in the QP step: c + J d ~ 0 (inequalities), all dynamics rows
+            let mut lin = e.c.clone();
+            for (t, &(r, col)) in qp.jac_pat.iter().enumerate() {
+                lin[r] += e.jac[t] * d[col];
+            }
+            let md = p.m_dyn();
+            let active: Vec<bool> = (0..m_nl).map(|r| r < md || lin[r] <= 1e-6).collect();
+            for _ in 0..s.soc_projection_steps {
+                // variables at a bound stay there (a correction into the bound would be clipped)
+                let fixed: Vec<bool> = (0..nv)
+                    .map(|i| {
+                        let tol = 1e-9 * qp.scale[i];
+                        zp[i] <= qp.lo[i] + tol || zp[i] >= qp.hi[i] - tol
+                    })
+                    .collect();
+                let rows: Vec<bool> = (0..m_nl).map(|r| active[r] || cp[r] < 0.0).collect();
+                let Some(dz) = proj.correction(&e.jac, &cp, &rows, &fixed) else { break };
+                zp.iter_mut().zip(&dz).for_each(|(a, b)| *a += b);
+                clip(&mut zp, &qp.lo, &qp.hi);
+                (fp, cp) = p.constraints(&zp);
+            }
+            let (phip, _) = merit(p, fp, &cp, rho);
+            eval_ms += t2.elapsed().as_secs_f64() * 1e3;
+            let rp = (phi_ref - phip) / pred;
+            if s.verbose {
+                let vv: f64 = p.row_violation(&cp).iter().sum();
+                eprintln!("      projection ratio {rp:.3e} viol sum {vv:.3e} df {:.3e}", fp - e.f);
+            }
+            if rp >= s.tr_eta {
+                ratio = rp;
+                zt = zp;
+            }
         }
         if ratio < s.tr_eta && s.second_order_correction && pred > 0.0 && iterations < s.max_iter {
             // second-order correction: c_soc = c(z + d) - J d
