@@ -79,7 +79,9 @@ pub struct OcpSettings {
     pub tr_init: f64,
     /// Trust-region weight of the rates (qd, qdd, u) relative to their scales: their radius is
     /// `tr_rate_weight * Delta * scale` (they enter the constraints nearly linearly, so the
-    /// region may be wider for them). Default 3.
+    /// region may be wider for them). Default 2 (3 before the projection correction and the
+    /// slack-free QPs; with them, 2 saves 10-30 % of the IPM iterations on the 3R bench pairs and
+    /// plan jobs).
     pub tr_rate_weight: f64,
     /// Factor by which the trust region grows after a very successful step that reached it.
     /// Default 2.
@@ -111,7 +113,7 @@ pub struct OcpSettings {
     /// current Jacobian (one sparse LDL). Default true (on the nonorth3r bench pair at N = 50:
     /// 21 instead of 27 QPs at `qp_tol = 1e-8`, 14 at `qp_tol = 1e-10`).
     pub soc_projection: bool,
-    /// Newton steps of that projection (each re-evaluates the constraints). Default 2.
+    /// Newton steps of that projection (each re-evaluates the constraints). Default 3.
     pub soc_projection_steps: usize,
     /// Maximum interior-point iterations of each clarabel QP. Default 200.
     pub qp_max_iter: u32,
@@ -132,6 +134,12 @@ pub struct OcpSettings {
     /// a KKT system about a third smaller); once such a QP fails (infeasible linearisation),
     /// the elastic QP is used for the rest of the solve. Default true.
     pub qp_hard_dynamics: bool,
+    /// With `qp_hard_dynamics`, first solve each QP with the torque, singularity and collision
+    /// rows hard too (no elastic slacks at all: on the nonorth3r bench pair at N = 50, 641
+    /// instead of 987 QP variables); once such a QP fails, the layout with slacks on those rows
+    /// is used from then on. Default true (with the projection correction: 195-241 instead of
+    /// 212-259 IPM iterations on the 3R bench pairs at N = 50, 224 instead of 350 at N = 100).
+    pub qp_hard_inequalities: bool,
     /// Nonmonotone trust region: a step is accepted when it decreases the largest merit value
     /// of the last `nonmonotone` accepted iterates (plus the current one) by `tr_eta` times the
     /// predicted decrease; 0 gives the classical monotone test. Default 5 (halves the QP count
@@ -173,7 +181,7 @@ impl Default for OcpSettings {
             tol_step: 1e-9,
             max_iter: 300,
             tr_init: 0.05,
-            tr_rate_weight: 3.0,
+            tr_rate_weight: 2.0,
             tr_grow: 2.0,
             tr_max: 10.0,
             tr_min: 1e-10,
@@ -184,12 +192,13 @@ impl Default for OcpSettings {
             sing_curvature: true,
             second_order_correction: true,
             soc_projection: true,
-            soc_projection_steps: 2,
+            soc_projection_steps: 3,
             qp_max_iter: 200,
             qp_tol: 1e-10,
             qp_tol_adaptive: false,
             qp_refine_max_iter: 2,
             qp_hard_dynamics: true,
+            qp_hard_inequalities: true,
             nonmonotone: 5,
             verbose: false,
             verify_substeps: 40,

@@ -35,12 +35,14 @@
 //! clarabel solver is built in the first iteration and then updated with
 //! [`DefaultSolver::update_data`], so the symbolic factorisation is reused.
 //!
-//! # Hard dynamics first
-//! With `qp_hard_dynamics` (default) each QP is first solved without the dynamics slacks
-//! `p, m` (the linearised dynamics as hard equalities: 987 instead of 1887 QP variables and
-//! 2620 instead of 3520 rows on the nonorth3r pair at N = 50), with its own reused solver.
-//! The first time such a QP fails (infeasible linearisation inside the trust region, or a
-//! numerical failure), the elastic QP above is solved instead and used from then on.
+//! # Hard rows first
+//! With `qp_hard_dynamics` and `qp_hard_inequalities` (defaults) each QP is first solved
+//! without any elastic slack (all linearised rows hard: 641 instead of 1887 QP variables and
+//! 2274 instead of 3520 rows on the nonorth3r pair at N = 50), then, once that layout has
+//! failed (infeasible linearisation inside the trust region, or a numerical failure), with
+//! slacks on the torque and singularity rows only (987 variables, 2620 rows), and once that
+//! has failed too, the elastic QP above. Each layout has its own reused solver; a layout that
+//! failed is not tried again.
 
 use super::settings::OcpSettings;
 use super::transcription::{Eval, Family, Problem};
@@ -475,12 +477,20 @@ pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
     let mut ipm = 0usize;
     let mut z = z0;
     let qp = Qp::new(p, &z, s.tr_rate_weight, true, true);
-    // the same QP with hard linearised dynamics (no elastic slacks: a smaller KKT system),
-    // tried first; the elastic QP is the fallback when it is infeasible
-    let qph = if s.qp_hard_dynamics { Some(Qp::new(p, &z, s.tr_rate_weight, false, true)) } else { None };
-    let mut solver_h: Option<DefaultSolver<f64>> = None;
+    // the same QP without (some of) the elastic slacks, a smaller KKT system, tried first in
+    // this order: no slacks at all, then hard dynamics only; a layout that fails once
+    // (infeasible linearisation inside the trust region, or a numerical failure) is not tried
+    // again, the elastic QP above being the last resort
+    let mut hard: Vec<Qp> = Vec::new();
+    if s.qp_hard_dynamics {
+        if s.qp_hard_inequalities {
+            hard.push(Qp::new(p, &z, s.tr_rate_weight, false, false));
+        }
+        hard.push(Qp::new(p, &z, s.tr_rate_weight, false, true));
+    }
+    let mut solvers_h: Vec<Option<DefaultSolver<f64>>> = hard.iter().map(|_| None).collect();
     if s.verbose {
-        for q in std::iter::once(&qp).chain(qph.as_ref()) {
+        for q in hard.iter().chain(std::iter::once(&qp)) {
             eprintln!(
                 "qp layout: {} variables, {} rows, A nnz {}, P nnz {}",
                 q.a.n,
@@ -490,7 +500,8 @@ pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
             );
         }
     }
-    let mut hard_ok = true;
+    // first hard layout still in use (`hard.len()`: only the elastic QP is left)
+    let mut level = 0usize;
     let nv = qp.nv;
     let proj = Projector::new(p, &qp.jac_pat, &qp.scale);
     let m_nl = p.m_nl();
@@ -583,7 +594,17 @@ pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
         let hv = p.hessian_values(&z, &y, s.hess_damping, s.sing_curvature, &qp.scale);
         let pnz_raw = qp.hp.values(&hv);
         let anz = qp.a.values(&qp.a_values(&e.jac));
-        let hdata = qph.as_ref().map(|h| (h.hp.values(&hv), h.a.values(&h.a_values(&e.jac))));
+        let hdata: Vec<(Vec<f64>, Vec<f64>)> = hard
+            .iter()
+            .enumerate()
+            .map(|(l, h)| {
+                if l < level {
+                    (Vec::new(), Vec::new())
+                } else {
+                    (h.hp.values(&hv), h.a.values(&h.a_values(&e.jac)))
+                }
+            })
+            .collect();
         eval_ms += t0.elapsed().as_secs_f64() * 1e3;
         let (_, vmax) = merit(p, e.f, &e.c, rho);
         // a feasible iterate needs no more than `rho > |y|_inf` (exact l1 penalty): lower an
@@ -602,13 +623,18 @@ pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
         loop {
             iterations += 1;
             sol = None;
-            if let (Some(h), Some((hp_raw, hanz)), true) = (qph.as_ref(), hdata.as_ref(), hard_ok) {
+            while sol.is_none() && level < hard.len() {
+                let (h, (hp_raw, hanz)) = (&hard[level], &hdata[level]);
                 let b = h.b_vector(&e.c, &z, delta);
                 let q = h.q_vector(&e.grad, rho);
                 let pnz: Vec<f64> = hp_raw.iter().map(|v| v / rho).collect();
-                sol = solve_qp(h, &mut solver_h, &mut reused, &pnz, &q, hanz, &b, rho, &mut qp_ms, &mut ipm);
+                let sv = &mut solvers_h[level];
+                sol = solve_qp(h, sv, &mut reused, &pnz, &q, hanz, &b, rho, &mut qp_ms, &mut ipm);
                 if sol.is_none() {
-                    hard_ok = false;
+                    if s.verbose {
+                        eprintln!("  qp layout {level} failed: next layout from now on");
+                    }
+                    level += 1;
                 }
             }
             if sol.is_none() {
@@ -736,11 +762,13 @@ pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
             eval_ms += t2.elapsed().as_secs_f64() * 1e3;
             iterations += 1;
             let mut s2o = None;
-            if let (Some(h), Some((hp_raw, hanz)), true) = (qph.as_ref(), hdata.as_ref(), hard_ok) {
+            if level < hard.len() {
+                let (h, (hp_raw, hanz)) = (&hard[level], &hdata[level]);
                 let b = h.b_vector(&csoc, &z, delta);
                 let q = h.q_vector(&e.grad, rho);
                 let pnz: Vec<f64> = hp_raw.iter().map(|v| v / rho).collect();
-                s2o = solve_qp(h, &mut solver_h, &mut reused, &pnz, &q, hanz, &b, rho, &mut qp_ms, &mut ipm);
+                let sv = &mut solvers_h[level];
+                s2o = solve_qp(h, sv, &mut reused, &pnz, &q, hanz, &b, rho, &mut qp_ms, &mut ipm);
             }
             if s2o.is_none() {
                 let b = qp.b_vector(&csoc, &z, delta);
