@@ -18,8 +18,12 @@
 //!
 //! *Globalisation*: a trust region on the l1 merit `phi = f + rho * sum violation`, accepting a
 //! step when `ared / pred >= tr_eta` (nonmonotone: `ared` measured from the largest merit of the
-//! last `nonmonotone` accepted iterates), with one second-order correction (constraints re-centred
-//! at `z + d`) before a rejection. *Penalty*: when the QP cannot reduce the linearised
+//! last `nonmonotone` accepted iterates). Before a rejection two second-order corrections are
+//! tried: first a QP-free one, the minimum-norm projection of `z + d` back onto the dynamics
+//! and QP-active rows (`J_A dz = -c_A(z + d)`, one sparse LDL; see `Projector`), which removes
+//! the second-order defects of the bilinear `h u`, `h qd`, ... terms of the integrator chain
+//! that made most early steps fail; then the classical one (the QP with constraints re-centred
+//! at `z + d`). *Penalty*: when the QP cannot reduce the linearised
 //! violation to half the current violation (and to `tol_feas`), `rho` is raised tenfold (up to `rho_max`) and the
 //! QP re-solved. *Statuses*: `optimal` when the violation is below `tol_feas` and the predicted
 //! merit decrease below `tol_opt` (or the step below `tol_step`); `infeasible` when a
@@ -31,12 +35,14 @@
 //! clarabel solver is built in the first iteration and then updated with
 //! [`DefaultSolver::update_data`], so the symbolic factorisation is reused.
 //!
-//! # Hard dynamics first
-//! With `qp_hard_dynamics` (default) each QP is first solved without the dynamics slacks
-//! `p, m` (the linearised dynamics as hard equalities: 987 instead of 1887 QP variables and
-//! 2620 instead of 3520 rows on the nonorth3r pair at N = 50), with its own reused solver.
-//! The first time such a QP fails (infeasible linearisation inside the trust region, or a
-//! numerical failure), the elastic QP above is solved instead and used from then on.
+//! # Hard rows first
+//! With `qp_hard_dynamics` and `qp_hard_inequalities` (defaults) each QP is first solved
+//! without any elastic slack (all linearised rows hard: 641 instead of 1887 QP variables and
+//! 2274 instead of 3520 rows on the nonorth3r pair at N = 50), then, once that layout has
+//! failed (infeasible linearisation inside the trust region, or a numerical failure), with
+//! slacks on the torque and singularity rows only (987 variables, 2620 rows), and once that
+//! has failed too, the elastic QP above. Each layout has its own reused solver; a layout that
+//! failed is not tried again.
 
 use super::settings::OcpSettings;
 use super::transcription::{Eval, Family, Problem};
@@ -400,6 +406,63 @@ pub fn violated_families(p: &Problem, c: &[f64], tol: f64) -> Vec<Violated> {
     out
 }
 
+/// Second-order correction without a QP: the minimum-norm step `dz = argmin |S^-1 dz|^2`
+/// subject to `J_A dz = -c_A(z + d)` on the rows `A` (all dynamics rows, the inequality rows
+/// active in the QP step or violated at the trial point), with the Jacobian at `z`, over the
+/// state and jerk variables (the interval lengths `h_k` stay, so the linear linking rows
+/// remain satisfied; variables at a bound stay too). One sparse LDL of the quasi-definite
+/// `[S^-2, J'; J, -delta I]` (fixed pattern; rows outside `A` get zero entries and a unit
+/// diagonal).
+struct Projector {
+    /// Jacobian entries `(triplet position in the Jacobian, row)` on non-h columns.
+    entries: Vec<(usize, usize)>,
+    nv: usize,
+    m: usize,
+    w: Vec<f64>,
+    kkt: Csc,
+}
+
+impl Projector {
+    fn new(p: &Problem, jac_pat: &[(usize, usize)], scale: &[f64]) -> Self {
+        let nv = p.nv();
+        let m = p.m_nl();
+        let mut is_h = vec![false; nv];
+        for k in 0..p.nint {
+            is_h[p.ih(k)] = true;
+        }
+        let keep: Vec<usize> = (0..jac_pat.len()).filter(|&t| !is_h[jac_pat[t].1]).collect();
+        // upper triangle: diagonal of the variables, J' block (col nv + r), diagonal of the rows
+        let mut trip: Vec<(usize, usize)> = (0..nv).map(|i| (i, i)).collect();
+        trip.extend(keep.iter().map(|&t| (jac_pat[t].1, nv + jac_pat[t].0)));
+        trip.extend((0..m).map(|r| (nv + r, nv + r)));
+        let kkt = Csc::new(nv + m, nv + m, &trip);
+        let w = (0..nv).map(|i| if is_h[i] { 1e10 } else { 1.0 / (scale[i] * scale[i]) }).collect();
+        let entries = keep.iter().map(|&t| (t, jac_pat[t].0)).collect();
+        Projector { entries, nv, m, w, kkt }
+    }
+
+    /// The correction for residuals `c` on rows `rows` (others ignored), Jacobian values `jac`
+    /// (in [`Problem::jac_pattern`] order), variables `fixed` kept; `None` when the
+    /// factorisation fails.
+    fn correction(&self, jac: &[f64], c: &[f64], rows: &[bool], fixed: &[bool]) -> Option<Vec<f64>> {
+        use clarabel::qdldl::{QDLDLFactorisation, QDLDLSettingsBuilder};
+        let mut vals: Vec<f64> =
+            self.w.iter().zip(fixed).map(|(&w, &f)| if f { w * 1e10 } else { w }).collect();
+        vals.extend(self.entries.iter().map(|&(t, r)| if rows[r] { jac[t] } else { 0.0 }));
+        vals.extend(rows.iter().map(|&a| if a { -1e-10 } else { -1.0 }));
+        let nz = self.kkt.values(&vals);
+        let mut signs = vec![1i8; self.nv];
+        signs.extend(std::iter::repeat_n(-1i8, self.m));
+        let opts = QDLDLSettingsBuilder::default().Dsigns(signs).build().ok()?;
+        let mut f = QDLDLFactorisation::new(&self.kkt.matrix(nz), Some(opts)).ok()?;
+        let mut b = vec![0.0; self.nv];
+        b.extend(c.iter().zip(rows).map(|(v, &a)| if a { -v } else { 0.0 }));
+        f.solve(&mut b);
+        b.truncate(self.nv);
+        b.iter().all(|v| v.is_finite()).then_some(b)
+    }
+}
+
 struct QpSol {
     x: Vec<f64>,
     z: Vec<f64>,
@@ -414,12 +477,20 @@ pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
     let mut ipm = 0usize;
     let mut z = z0;
     let qp = Qp::new(p, &z, s.tr_rate_weight, true, true);
-    // the same QP with hard linearised dynamics (no elastic slacks: a smaller KKT system),
-    // tried first; the elastic QP is the fallback when it is infeasible
-    let qph = if s.qp_hard_dynamics { Some(Qp::new(p, &z, s.tr_rate_weight, false, true)) } else { None };
-    let mut solver_h: Option<DefaultSolver<f64>> = None;
+    // the same QP without (some of) the elastic slacks, a smaller KKT system, tried first in
+    // this order: no slacks at all, then hard dynamics only; a layout that fails once
+    // (infeasible linearisation inside the trust region, or a numerical failure) is not tried
+    // again, the elastic QP above being the last resort
+    let mut hard: Vec<Qp> = Vec::new();
+    if s.qp_hard_dynamics {
+        if s.qp_hard_inequalities {
+            hard.push(Qp::new(p, &z, s.tr_rate_weight, false, false));
+        }
+        hard.push(Qp::new(p, &z, s.tr_rate_weight, false, true));
+    }
+    let mut solvers_h: Vec<Option<DefaultSolver<f64>>> = hard.iter().map(|_| None).collect();
     if s.verbose {
-        for q in std::iter::once(&qp).chain(qph.as_ref()) {
+        for q in hard.iter().chain(std::iter::once(&qp)) {
             eprintln!(
                 "qp layout: {} variables, {} rows, A nnz {}, P nnz {}",
                 q.a.n,
@@ -429,8 +500,10 @@ pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
             );
         }
     }
-    let mut hard_ok = true;
+    // first hard layout still in use (`hard.len()`: only the elastic QP is left)
+    let mut level = 0usize;
     let nv = qp.nv;
+    let proj = Projector::new(p, &qp.jac_pat, &qp.scale);
     let m_nl = p.m_nl();
     let mut y = vec![0.0; m_nl];
     let mut e: Eval = p.eval(&z);
@@ -521,7 +594,17 @@ pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
         let hv = p.hessian_values(&z, &y, s.hess_damping, s.sing_curvature, &qp.scale);
         let pnz_raw = qp.hp.values(&hv);
         let anz = qp.a.values(&qp.a_values(&e.jac));
-        let hdata = qph.as_ref().map(|h| (h.hp.values(&hv), h.a.values(&h.a_values(&e.jac))));
+        let hdata: Vec<(Vec<f64>, Vec<f64>)> = hard
+            .iter()
+            .enumerate()
+            .map(|(l, h)| {
+                if l < level {
+                    (Vec::new(), Vec::new())
+                } else {
+                    (h.hp.values(&hv), h.a.values(&h.a_values(&e.jac)))
+                }
+            })
+            .collect();
         eval_ms += t0.elapsed().as_secs_f64() * 1e3;
         let (_, vmax) = merit(p, e.f, &e.c, rho);
         // a feasible iterate needs no more than `rho > |y|_inf` (exact l1 penalty): lower an
@@ -540,13 +623,18 @@ pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
         loop {
             iterations += 1;
             sol = None;
-            if let (Some(h), Some((hp_raw, hanz)), true) = (qph.as_ref(), hdata.as_ref(), hard_ok) {
+            while sol.is_none() && level < hard.len() {
+                let (h, (hp_raw, hanz)) = (&hard[level], &hdata[level]);
                 let b = h.b_vector(&e.c, &z, delta);
                 let q = h.q_vector(&e.grad, rho);
                 let pnz: Vec<f64> = hp_raw.iter().map(|v| v / rho).collect();
-                sol = solve_qp(h, &mut solver_h, &mut reused, &pnz, &q, hanz, &b, rho, &mut qp_ms, &mut ipm);
+                let sv = &mut solvers_h[level];
+                sol = solve_qp(h, sv, &mut reused, &pnz, &q, hanz, &b, rho, &mut qp_ms, &mut ipm);
                 if sol.is_none() {
-                    hard_ok = false;
+                    if s.verbose {
+                        eprintln!("  qp layout {level} failed: next layout from now on");
+                    }
+                    level += 1;
                 }
             }
             if sol.is_none() {
@@ -623,6 +711,46 @@ pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
         if s.verbose {
             eprintln!("      ratio {:.3e} (monotone {:.3e})", ratio, (phi - phit) / pred);
         }
+        if ratio < s.tr_eta && s.soc_projection && pred > 0.0 {
+            // cheap correction first: restore the dynamics and active rows at z + d by a
+            // minimum-norm projection with the Jacobian at z (no QP solve)
+            let t2 = Instant::now();
+            let mut zp = zt.clone();
+            let mut cp = ct.clone();
+            let mut fp = ft;
+            // rows active in the QP step: c + J d ~ 0 (inequalities), all dynamics rows
+            let mut lin = e.c.clone();
+            for (t, &(r, col)) in qp.jac_pat.iter().enumerate() {
+                lin[r] += e.jac[t] * d[col];
+            }
+            let md = p.m_dyn();
+            let active: Vec<bool> = (0..m_nl).map(|r| r < md || lin[r] <= 1e-6).collect();
+            for _ in 0..s.soc_projection_steps {
+                // variables at a bound stay there (a correction into the bound would be clipped)
+                let fixed: Vec<bool> = (0..nv)
+                    .map(|i| {
+                        let tol = 1e-9 * qp.scale[i];
+                        zp[i] <= qp.lo[i] + tol || zp[i] >= qp.hi[i] - tol
+                    })
+                    .collect();
+                let rows: Vec<bool> = (0..m_nl).map(|r| active[r] || cp[r] < 0.0).collect();
+                let Some(dz) = proj.correction(&e.jac, &cp, &rows, &fixed) else { break };
+                zp.iter_mut().zip(&dz).for_each(|(a, b)| *a += b);
+                clip(&mut zp, &qp.lo, &qp.hi);
+                (fp, cp) = p.constraints(&zp);
+            }
+            let (phip, _) = merit(p, fp, &cp, rho);
+            eval_ms += t2.elapsed().as_secs_f64() * 1e3;
+            let rp = (phi_ref - phip) / pred;
+            if s.verbose {
+                let vv: f64 = p.row_violation(&cp).iter().sum();
+                eprintln!("      projection ratio {rp:.3e} viol sum {vv:.3e} df {:.3e}", fp - e.f);
+            }
+            if rp >= s.tr_eta {
+                ratio = rp;
+                zt = zp;
+            }
+        }
         if ratio < s.tr_eta && s.second_order_correction && pred > 0.0 && iterations < s.max_iter {
             // second-order correction: c_soc = c(z + d) - J d
             let t2 = Instant::now();
@@ -634,11 +762,13 @@ pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
             eval_ms += t2.elapsed().as_secs_f64() * 1e3;
             iterations += 1;
             let mut s2o = None;
-            if let (Some(h), Some((hp_raw, hanz)), true) = (qph.as_ref(), hdata.as_ref(), hard_ok) {
+            if level < hard.len() {
+                let (h, (hp_raw, hanz)) = (&hard[level], &hdata[level]);
                 let b = h.b_vector(&csoc, &z, delta);
                 let q = h.q_vector(&e.grad, rho);
                 let pnz: Vec<f64> = hp_raw.iter().map(|v| v / rho).collect();
-                s2o = solve_qp(h, &mut solver_h, &mut reused, &pnz, &q, hanz, &b, rho, &mut qp_ms, &mut ipm);
+                let sv = &mut solvers_h[level];
+                s2o = solve_qp(h, sv, &mut reused, &pnz, &q, hanz, &b, rho, &mut qp_ms, &mut ipm);
             }
             if s2o.is_none() {
                 let b = qp.b_vector(&csoc, &z, delta);
