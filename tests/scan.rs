@@ -378,6 +378,8 @@ fn malformed_family_and_experiment_files_write_nothing() {
         ("name = \"t\"\nbase = \"nope.toml\"\n[[robots]]\na2 = 1.0\n", "base"),
         ("base = \"orth3r\"\n[[robots]]\na2 = 1.0\n", "name"),
         ("name = \"t\"\nbase = \"orth3r\"\n[[robots]]\na2 = 1.0\n[[robots]]\na3 = 1.0\n", "robots[1]"),
+        // The name is the default output file name: `../x` would write outside results/.
+        ("name = \"../x\"\nbase = \"orth3r\"\n[[robots]]\na2 = 1.0\n", "field `name`"),
     ];
     for (k, (text, field)) in fam_cases.iter().enumerate() {
         let f = dir.join(format!("fam{k}.toml"));
@@ -391,6 +393,20 @@ fn malformed_family_and_experiment_files_write_nothing() {
         assert_eq!(out.status.code(), Some(2), "family case {k}: {e}");
         assert!(e.contains(field), "family case {k}: `{e}` does not name `{field}`");
         assert!(!dir.join("results").exists(), "family case {k} wrote results/");
+    }
+    // Valid family, bad scan settings: refused before the CSV is created.
+    let ok = dir.join("ok.toml");
+    std::fs::write(&ok, "name = \"t\"\nbase = \"orth3r\"\n[[robots]]\na2 = 1.0\n").unwrap();
+    for (flags, field) in [(["--poses", "0"], "poses"), (["--resolution", "1"], "resolution")] {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_cuspidal"))
+            .current_dir(&dir)
+            .args([&["sweep", ok.to_str().unwrap()][..], &flags[..]].concat())
+            .output()
+            .unwrap();
+        let e = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "sweep {flags:?}: {e}");
+        assert!(e.contains(field), "sweep {flags:?}: `{e}` does not name `{field}`");
+        assert!(!dir.join("results").exists(), "sweep {flags:?} wrote results/");
     }
     let exp_cases = [
         ("name = \"t\"\n", "jobs"),

@@ -350,6 +350,12 @@ pub fn scan(a: ScanArgs) -> Result<ExitCode> {
         );
         None
     };
+    if a.png.is_some() && robot.dof() != 3 {
+        anyhow::ensure!(
+            a.slice_half > 0.0 && (2..=400).contains(&a.slice_pixels),
+            "--slice-half > 0 and --slice-pixels in 2..=400"
+        );
+    }
     let cm = load_collision(&robot, a.opts.scene.as_deref())?;
     let rep = scan_robot_with(&robot, &s, cm.clone())?;
     let plan = match (&ocp_settings, &rep.witness) {
@@ -503,10 +509,28 @@ pub fn sweep_cmd(a: SweepArgs) -> Result<ExitCode> {
         };
         Path::new("results/sweeps").join(base)
     });
+    // `--png` is checked before the sweep runs.
+    let varying: Vec<&String> = fam
+        .params
+        .iter()
+        .enumerate()
+        .filter(|(k, _)| fam.members.iter().any(|m| m[*k] != fam.members[0][*k]))
+        .map(|(_, p)| p)
+        .collect();
+    if a.png.is_some() {
+        anyhow::ensure!(shard == Shard::ALL, "--png needs the whole sweep (merge shards, then plot-sweep)");
+        anyhow::ensure!(
+            varying.len() == 2,
+            "--png needs exactly two varying parameters, the family has {}",
+            varying.len()
+        );
+    }
     let first = fam.robot(0)?;
     let settings = a.opts.build(&first, 300)?;
+    anyhow::ensure!(a.opts.scene.is_none(), "--scene applies to `scan` only, not to sweeps");
     // Validate the settings once before starting (a bad setting fails fast, no file written).
-    cuspidal::aspects::build(&first, &ScanSettings { poses: 1, ..settings.clone() }.aspects)?;
+    settings.validate()?;
+    cuspidal::aspects::build(&first, &settings.aspects)?;
     let verdict = |r: &Robot| -> Row {
         match scan_robot(r, &settings) {
             Ok(rep) => sweep_row(&rep),
@@ -548,26 +572,34 @@ pub fn sweep_cmd(a: SweepArgs) -> Result<ExitCode> {
         t0.elapsed().as_secs_f64(),
         out.display()
     );
-    if let Some(png) = &a.png {
-        anyhow::ensure!(shard == Shard::ALL, "--png needs the whole sweep (merge shards, then plot-sweep)");
-        let table = sweep::read_table(&out)?;
-        let varying: Vec<&String> = fam
-            .params
-            .iter()
-            .enumerate()
-            .filter(|(k, _)| fam.members.iter().any(|m| m[*k] != fam.members[0][*k]))
-            .map(|(_, p)| p)
-            .collect();
-        anyhow::ensure!(
-            varying.len() == 2,
-            "--png needs exactly two varying parameters, the family has {}",
-            varying.len()
+    // Robots whose scan failed have an `error: ...` row (kept, so that the others finish):
+    // name them and exit 1, as `run` does for failed jobs.
+    let table = sweep::read_table(&out)?;
+    let k = table
+        .header
+        .iter()
+        .position(|h| h == SWEEP_COLUMNS[0])
+        .context("sweep CSV without a verdict column")?;
+    let failed: Vec<usize> = table
+        .rows
+        .iter()
+        .filter(|(_, v)| v.get(k).is_some_and(|c| c.starts_with("error:")))
+        .map(|(i, _)| *i)
+        .collect();
+    if !failed.is_empty() {
+        eprintln!(
+            "sweep {}: {} robot(s) failed (rows with `error: ...`), first {:?}",
+            fam.name,
+            failed.len(),
+            &failed[..failed.len().min(10)]
         );
+    }
+    if let Some(png) = &a.png {
         let (drawn, agree) =
             cuspidal::plot::sweep::classification_map(png, &table, varying[0], varying[1], &[], &fam.name)?;
         eprintln!("classification map of {drawn} robots ({agree} agree) in {}", png.display());
     }
-    Ok(ExitCode::SUCCESS)
+    Ok(if failed.is_empty() { ExitCode::SUCCESS } else { ExitCode::from(1) })
 }
 
 #[derive(Args, Debug)]

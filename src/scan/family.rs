@@ -34,12 +34,12 @@ use thiserror::Error;
 #[non_exhaustive]
 pub enum FamilyError {
     /// Unreadable file.
-    #[error("{file}: cannot read: {source}")]
+    #[error("{file}: cannot read: {cause}")]
     Io {
         /// File.
         file: String,
-        /// Cause.
-        source: std::io::Error,
+        /// Cause (named `cause`, not `source`: the message holds it, `{:#}` would repeat it).
+        cause: std::io::Error,
     },
     /// Not valid TOML or not the schema.
     #[error("{file}: {message}")]
@@ -60,12 +60,12 @@ pub enum FamilyError {
         reason: String,
     },
     /// The base robot failed to load.
-    #[error("{file}: base robot: {source}")]
+    #[error("{file}: base robot: {cause}")]
     Base {
         /// File.
         file: String,
         /// Cause.
-        source: robot::RobotError,
+        cause: robot::RobotError,
     },
 }
 
@@ -132,7 +132,7 @@ impl Family {
     pub fn load(path: &std::path::Path) -> Result<Family, FamilyError> {
         let file = path.display().to_string();
         let text =
-            std::fs::read_to_string(path).map_err(|source| FamilyError::Io { file: file.clone(), source })?;
+            std::fs::read_to_string(path).map_err(|cause| FamilyError::Io { file: file.clone(), cause })?;
         let dir = path.parent().unwrap_or(std::path::Path::new("."));
         Family::parse(&text, &file, dir)
     }
@@ -157,12 +157,26 @@ impl Family {
             (t, p.display().to_string())
         };
         let base = RobotFile::parse(&base_text, &base_name)
-            .map_err(|source| FamilyError::Base { file: file.into(), source })?;
-        base.build(&base_name).map_err(|source| FamilyError::Base { file: file.into(), source })?;
+            .map_err(|cause| FamilyError::Base { file: file.into(), cause })?;
+        base.build(&base_name).map_err(|cause| FamilyError::Base { file: file.into(), cause })?;
         if base.convention != Convention::Dh {
             return Err(invalid("base", "sweeps need a standard-DH base file".into()));
         }
         let n = base.joints.len();
+        // The name becomes a file name (results/sweeps/<name>.csv) and a CSV comment token.
+        if ff.name.is_empty()
+            || ff.name == "."
+            || ff.name == ".."
+            || !ff.name.chars().all(|c| c.is_ascii_alphanumeric() || "_-.".contains(c))
+        {
+            return Err(invalid(
+                "name",
+                format!(
+                    "`{}`: use letters, digits, `_`, `-` and `.` only (it names the output file)",
+                    ff.name
+                ),
+            ));
+        }
         if ff.grid.is_empty() == ff.robots.is_empty() {
             return Err(invalid(
                 "grid",
@@ -309,6 +323,8 @@ steps = 2
             ("name = \"t\"\nbase = \"nope\"\n[[robots]]\na2 = 1.0\n", "base"),
             ("name = \"t\"\nbase = \"orth3r\"\nextra = 1\n[[robots]]\na2 = 1.0\n", "extra"),
             ("name = \"t\"\nbase = \"orth3r\"\n[[robots]]\na2 = 1.0\n[[robots]]\na3 = 1.0\n", "robots[1]"),
+            // The name becomes the default output file name: no path separators.
+            ("name = \"../x\"\nbase = \"orth3r\"\n[[robots]]\na2 = 1.0\n", "field `name`"),
         ];
         for (text, word) in cases {
             let e = Family::parse(text, "t.toml", std::path::Path::new(".")).unwrap_err().to_string();

@@ -71,6 +71,24 @@ impl Default for ScanSettings {
     }
 }
 
+impl ScanSettings {
+    /// Check the scan's own fields (`poses >= 1`, `boundary_fraction` in [0, 1]); the aspect
+    /// settings are checked when the map is built. Callers that write files (sweeps) call
+    /// this first, so that a bad setting fails before anything is written.
+    ///
+    /// # Errors
+    /// [`ScanError::Settings`] naming the field.
+    pub fn validate(&self) -> Result<(), ScanError> {
+        if self.poses == 0 {
+            return Err(ScanError::Settings("poses must be >= 1".into()));
+        }
+        if !(0.0..=1.0).contains(&self.boundary_fraction) {
+            return Err(ScanError::Settings("boundary_fraction must be in [0, 1]".into()));
+        }
+        Ok(())
+    }
+}
+
 /// A verified nonsingular assembly-mode change.
 #[derive(Clone, Debug, Serialize)]
 pub struct Witness {
@@ -147,11 +165,18 @@ pub struct ScanReport {
 #[non_exhaustive]
 pub enum ScanError {
     /// The aspect map could not be built.
+    /// (Not a `source`: the message already holds the cause, and `{:#}` would repeat it.)
     #[error("aspect map: {0}")]
-    Aspects(#[from] AspectError),
+    Aspects(AspectError),
     /// Bad settings.
     #[error("scan settings: {0}")]
     Settings(String),
+}
+
+impl From<AspectError> for ScanError {
+    fn from(e: AspectError) -> Self {
+        ScanError::Aspects(e)
+    }
 }
 
 /// Draw one configuration uniformly in the domain.
@@ -416,12 +441,7 @@ pub fn scan_robot_with(
     collision: Option<std::sync::Arc<crate::collision::CollisionModel>>,
 ) -> Result<ScanReport, ScanError> {
     let t0 = std::time::Instant::now();
-    if settings.poses == 0 {
-        return Err(ScanError::Settings("poses must be >= 1".into()));
-    }
-    if !(0.0..=1.0).contains(&settings.boundary_fraction) {
-        return Err(ScanError::Settings("boundary_fraction must be in [0, 1]".into()));
-    }
+    settings.validate()?;
     let mut cusp = if settings.cusp_verdict && robot.task == Task::Position {
         find_cusps(robot, &settings.cusps)
     } else {

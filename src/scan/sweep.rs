@@ -21,12 +21,12 @@ use thiserror::Error;
 #[non_exhaustive]
 pub enum SweepError {
     /// I/O on the output file.
-    #[error("{file}: {source}")]
+    #[error("{file}: {cause}")]
     Io {
         /// File.
         file: String,
-        /// Cause.
-        source: std::io::Error,
+        /// Cause (named `cause`, not `source`: the message holds it, `{:#}` would repeat it).
+        cause: std::io::Error,
     },
     /// An existing or input CSV does not match this sweep.
     #[error("{file}: {reason}")]
@@ -75,15 +75,39 @@ impl Shard {
 pub type Row = Vec<(String, String)>;
 
 fn io(file: &Path) -> impl Fn(std::io::Error) -> SweepError + '_ {
-    move |source| SweepError::Io { file: file.display().to_string(), source }
+    move |cause| SweepError::Io { file: file.display().to_string(), cause }
 }
 
 /// Read the indices already present in a sweep CSV (for resuming), checking its header.
-fn existing(path: &Path, header: &str) -> Result<(Vec<usize>, bool), SweepError> {
+fn existing(path: &Path, comment: &str, header: &str) -> Result<(Vec<usize>, bool), SweepError> {
     let f = std::fs::File::open(path).map_err(io(path))?;
     let mut done = Vec::new();
     let mut lines = std::io::BufReader::new(f).lines();
-    let _comment = lines.next();
+    // The comment names the family, its size and the shard: resuming another family's or
+    // another shard's file would mix their rows.
+    match lines.next() {
+        Some(Ok(c)) if c == comment => {}
+        // Torn while the first line was written: nothing follows it.
+        Some(Ok(c)) if comment.starts_with(c.as_str()) => {
+            return match lines.next() {
+                None => Ok((done, true)),
+                Some(_) => Err(SweepError::Mismatch {
+                    file: path.display().to_string(),
+                    reason: format!(
+                        "cannot resume: its first line `{c}` differs from this sweep's `{comment}`"
+                    ),
+                }),
+            }
+        }
+        Some(Ok(c)) => {
+            return Err(SweepError::Mismatch {
+                file: path.display().to_string(),
+                reason: format!("cannot resume: its first line `{c}` differs from this sweep's `{comment}`"),
+            })
+        }
+        Some(Err(e)) => return Err(io(path)(e)),
+        None => return Ok((done, true)),
+    }
     match lines.next() {
         Some(Ok(h)) if h == header => {}
         Some(Ok(h)) => {
@@ -136,15 +160,17 @@ where
         format!("# family={} members={} shard={}/{}", family.name, family.len(), shard.index, shard.count);
     let mut done: Vec<usize> = Vec::new();
     if resume && out.exists() {
-        let (d, torn) = existing(out, &header)?;
+        let (d, torn) = existing(out, &comment, &header)?;
         done = d;
         if torn {
             // Rewrite the file without the torn line (atomically).
             let text = std::fs::read_to_string(out).map_err(io(out))?;
             let ncols = header.split(',').count();
-            let mut keep = String::new();
-            for (k, l) in text.lines().enumerate() {
-                if k < 2 || l.split(',').count() == ncols {
+            // The comment and header are written anew: they may be the torn part (a file
+            // killed before its header was complete); `existing` checked any that are there.
+            let mut keep = format!("{comment}\n{header}\n");
+            for l in text.lines().skip(2) {
+                if l.split(',').count() == ncols {
                     keep.push_str(l);
                     keep.push('\n');
                 }
@@ -350,6 +376,17 @@ mod tests {
         // Resuming a complete sweep computes nothing.
         assert_eq!(run_sweep(&f, &["det"], verdict, &partial, Shard::ALL, true, &|_, _| {}).unwrap(), 0);
         assert!(Shard::parse("3/3").is_err() && Shard::parse("1/0").is_err() && Shard::parse("x").is_err());
+        // Resuming another shard's file is refused and leaves it as it was.
+        let before = std::fs::read_to_string(&parts[0]).unwrap();
+        let r = run_sweep(&f, &["det"], verdict, &parts[0], Shard { index: 1, count: 3 }, true, &|_, _| {});
+        assert!(matches!(r, Err(SweepError::Mismatch { .. })), "{r:?}");
+        assert_eq!(std::fs::read_to_string(&parts[0]).unwrap(), before);
+        // Killed while the first line was written: the resumed file gets its comment and
+        // header back and equals the full sweep.
+        let torn = dir.join("torn.csv");
+        std::fs::write(&torn, "# family=t mem").unwrap();
+        assert_eq!(run_sweep(&f, &["det"], verdict, &torn, Shard::ALL, true, &|_, _| {}).unwrap(), f.len());
+        assert_eq!(read_table(&torn).unwrap().rows, read_table(&full).unwrap().rows);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
