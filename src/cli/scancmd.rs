@@ -562,7 +562,11 @@ pub fn sweep_cmd(a: SweepArgs) -> Result<ExitCode> {
             eprintln!("sweep {}: {done}/{total} robots, {:.1} s", fam.name, t0.elapsed().as_secs_f64());
         }
     };
-    let n = sweep::run_sweep(&fam, SWEEP_COLUMNS, verdict, &out, shard, a.resume, &progress)?;
+    // The settings' fingerprint goes into the CSV's first line: `--resume` and `merge` then
+    // refuse rows computed with other settings.
+    let id = sweep::fingerprint(&serde_json::to_string(&settings)?);
+    let n =
+        sweep::run_sweep_tagged(&fam, SWEEP_COLUMNS, verdict, &out, shard, a.resume, Some(&id), &progress)?;
     if let Some(b) = bar {
         b.finish_and_clear();
     }

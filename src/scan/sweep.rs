@@ -1,6 +1,8 @@
 //! Resumable, shardable sweeps over a robot [`Family`], writing one CSV row per robot.
 //!
-//! The CSV starts with a comment line `# family=<name> members=<N> shard=<i>/<n>` and a header
+//! The CSV starts with a comment line `# family=<name> members=<N> shard=<i>/<n>` (then
+//! ` settings=<fingerprint>` when written by [`run_sweep_tagged`]; `--resume` needs the whole
+//! line to match) and a header
 //! `index,<params...>,<result columns...>`. Rows are appended (and flushed) as robots finish, in
 //! completion order; `--resume` reads the rows already present and skips those indices, so an
 //! interrupted sweep resumes without repeating work (a torn last line is discarded). A shard
@@ -151,13 +153,47 @@ pub fn run_sweep<F>(
 where
     F: Fn(&Robot) -> Row + Sync,
 {
+    run_sweep_tagged(family, columns, verdict, out, shard, resume, None, progress)
+}
+
+/// A stable 16-hex-digit fingerprint of a settings text (FNV-1a 64; the same on every build and
+/// platform), for [`run_sweep_tagged`].
+pub fn fingerprint(text: &str) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in text.bytes() {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    format!("{h:016x}")
+}
+
+/// [`run_sweep`] with a settings fingerprint written into the comment line
+/// (`settings=<id>`, e.g. [`fingerprint`] of the serialised scan settings): `--resume` then
+/// refuses a file computed with other settings, and [`merge`] refuses shards that differ.
+#[allow(clippy::too_many_arguments)]
+pub fn run_sweep_tagged<F>(
+    family: &Family,
+    columns: &[&str],
+    verdict: F,
+    out: &Path,
+    shard: Shard,
+    resume: bool,
+    settings: Option<&str>,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<usize, SweepError>
+where
+    F: Fn(&Robot) -> Row + Sync,
+{
     let header = std::iter::once("index".to_string())
         .chain(family.params.iter().cloned())
         .chain(columns.iter().map(|c| c.to_string()))
         .collect::<Vec<_>>()
         .join(",");
-    let comment =
+    let mut comment =
         format!("# family={} members={} shard={}/{}", family.name, family.len(), shard.index, shard.count);
+    if let Some(id) = settings {
+        comment.push_str(&format!(" settings={id}"));
+    }
     let mut done: Vec<usize> = Vec::new();
     if resume && out.exists() {
         let (d, torn) = existing(out, &comment, &header)?;
@@ -239,6 +275,8 @@ pub struct SweepTable {
     pub family: String,
     /// Number of family members from the comment line.
     pub members: usize,
+    /// Settings fingerprint from the comment line (`settings=`), when the sweep wrote one.
+    pub settings: Option<String>,
     /// Column names (first is `index`).
     pub header: Vec<String>,
     /// Rows by index (all columns as text, including the index).
@@ -257,6 +295,7 @@ pub fn read_table(path: &Path) -> Result<SweepTable, SweepError> {
     let members: usize = get("members=").and_then(|m| m.parse().ok()).ok_or_else(|| {
         SweepError::Mismatch { file: file.clone(), reason: "no `members=` in the comment line".into() }
     })?;
+    let settings = get("settings=");
     let header: Vec<String> = lines.next().unwrap_or("").split(',').map(str::to_string).collect();
     let mut rows = BTreeMap::new();
     for l in lines {
@@ -275,7 +314,7 @@ pub fn read_table(path: &Path) -> Result<SweepTable, SweepError> {
             });
         }
     }
-    Ok(SweepTable { family, members, header, rows })
+    Ok(SweepTable { family, members, settings, header, rows })
 }
 
 /// Merge shard CSVs into one file sorted by index; every member must appear exactly once.
@@ -291,6 +330,16 @@ pub fn merge(inputs: &[&Path], out: &Path) -> Result<SweepTable, SweepError> {
                     return Err(SweepError::Mismatch {
                         file,
                         reason: "family, member count or columns differ from the first input".into(),
+                    });
+                }
+                if t.settings != m.settings {
+                    return Err(SweepError::Mismatch {
+                        file,
+                        reason: format!(
+                            "computed with other settings (settings={}) than the first input (settings={})",
+                            t.settings.as_deref().unwrap_or("?"),
+                            m.settings.as_deref().unwrap_or("?")
+                        ),
                     });
                 }
                 for (k, v) in t.rows {
@@ -319,7 +368,9 @@ pub fn merge(inputs: &[&Path], out: &Path) -> Result<SweepTable, SweepError> {
             ),
         });
     }
-    let mut text = format!("# family={} members={} shard=0/1\n{}\n", m.family, m.members, m.header.join(","));
+    let tag = m.settings.as_ref().map(|id| format!(" settings={id}")).unwrap_or_default();
+    let mut text =
+        format!("# family={} members={} shard=0/1{tag}\n{}\n", m.family, m.members, m.header.join(","));
     for v in m.rows.values() {
         text.push_str(&v.join(","));
         text.push('\n');
@@ -387,6 +438,26 @@ mod tests {
         std::fs::write(&torn, "# family=t mem").unwrap();
         assert_eq!(run_sweep(&f, &["det"], verdict, &torn, Shard::ALL, true, &|_, _| {}).unwrap(), f.len());
         assert_eq!(read_table(&torn).unwrap().rows, read_table(&full).unwrap().rows);
+        // A settings fingerprint: resume and merge refuse rows computed with other settings.
+        let (sa, sb) = (dir.join("sa.csv"), dir.join("sb.csv"));
+        let (ia, ib) = (fingerprint("eps = 1e-3"), fingerprint("eps = 1e-4"));
+        assert_ne!(ia, ib);
+        // FNV-1a 64 test vectors: stable across builds.
+        assert_eq!(
+            (fingerprint("").as_str(), fingerprint("a").as_str()),
+            ("cbf29ce484222325", "af63dc4c8601ec8c")
+        );
+        let a0 = Shard { index: 0, count: 2 };
+        let a1 = Shard { index: 1, count: 2 };
+        run_sweep_tagged(&f, &["det"], verdict, &sa, a0, false, Some(&ia), &|_, _| {}).unwrap();
+        run_sweep_tagged(&f, &["det"], verdict, &sb, a1, false, Some(&ib), &|_, _| {}).unwrap();
+        let r = run_sweep_tagged(&f, &["det"], verdict, &sb, a1, true, Some(&ia), &|_, _| {});
+        assert!(matches!(r, Err(SweepError::Mismatch { .. })), "{r:?}");
+        assert!(merge(&[sa.as_path(), sb.as_path()], &dir.join("bad.csv")).is_err());
+        run_sweep_tagged(&f, &["det"], verdict, &sb, a1, false, Some(&ia), &|_, _| {}).unwrap();
+        let m = merge(&[sa.as_path(), sb.as_path()], &dir.join("tagged.csv")).unwrap();
+        assert_eq!(m.settings.as_deref(), Some(ia.as_str()));
+        assert_eq!(read_table(&dir.join("tagged.csv")).unwrap().settings, m.settings);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
