@@ -357,6 +357,12 @@ pub fn merge(inputs: &[&Path], out: &Path) -> Result<SweepTable, SweepError> {
         file: out.display().to_string(),
         reason: "no inputs".into(),
     })?;
+    if let Some(k) = m.rows.keys().find(|&&k| k >= m.members) {
+        return Err(SweepError::Mismatch {
+            file: out.display().to_string(),
+            reason: format!("index {k} is outside the family's 0..{} members", m.members),
+        });
+    }
     let missing: Vec<usize> = (0..m.members).filter(|i| !m.rows.contains_key(i)).take(10).collect();
     if !missing.is_empty() {
         return Err(SweepError::Mismatch {
@@ -414,6 +420,18 @@ mod tests {
         assert_eq!(m.rows, read_table(&full).unwrap().rows);
         // Missing shard: merge refuses.
         assert!(merge(&refs[..2], &dir.join("bad.csv")).is_err());
+        // A row index beyond the member count: merge refuses.
+        let extra = dir.join("extra.csv");
+        let mut text = std::fs::read_to_string(&parts[0]).unwrap();
+        let (_, rest) = text.lines().nth(2).unwrap().split_once(',').unwrap();
+        let row = format!("{},{rest}\n", f.len());
+        text.push_str(&row);
+        std::fs::write(&extra, text).unwrap();
+        let r = merge(&[extra.as_path(), refs[1], refs[2]], &dir.join("bad.csv"));
+        assert!(
+            matches!(&r, Err(SweepError::Mismatch { reason, .. }) if reason.contains("outside")),
+            "{r:?}"
+        );
         // Duplicate shard: merge refuses.
         assert!(merge(&[refs[0], refs[0], refs[1], refs[2]], &dir.join("bad.csv")).is_err());
         // Interrupted sweep: keep the first 5 rows and a torn line, then resume.
