@@ -47,14 +47,31 @@ pub struct ScanOpts {
 
 impl ScanOpts {
     fn build(&self, robot: &Robot, default_poses: usize) -> Result<ScanSettings> {
+        // The command's defaults (poses; 256 cells per joint for 3R, 24 for 6R) also apply to the
+        // fields a settings file leaves out (before, an empty file gave a 6R robot a 256-cell
+        // grid, which fails as too large, and a sweep 2000 poses per robot).
+        let default_resolution = vec![if robot.dof() == 3 { 256 } else { 24 }];
         let mut s = match &self.settings {
             Some(p) => {
                 let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-                toml::from_str(&text).with_context(|| format!("{}", p.display()))?
+                let mut s: ScanSettings =
+                    toml::from_str(&text).with_context(|| format!("{}", p.display()))?;
+                let table: toml::Table = toml::from_str(&text).with_context(|| format!("{}", p.display()))?;
+                if !table.contains_key("poses") {
+                    s.poses = default_poses;
+                }
+                if !table
+                    .get("aspects")
+                    .and_then(|a| a.as_table())
+                    .is_some_and(|a| a.contains_key("resolution"))
+                {
+                    s.aspects.resolution = default_resolution;
+                }
+                s
             }
             None => {
                 let mut s = ScanSettings { poses: default_poses, ..ScanSettings::default() };
-                s.aspects.resolution = vec![if robot.dof() == 3 { 256 } else { 24 }];
+                s.aspects.resolution = default_resolution;
                 s
             }
         };
