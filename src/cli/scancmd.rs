@@ -609,7 +609,7 @@ pub fn sweep_cmd(a: SweepArgs) -> Result<ExitCode> {
         .collect();
     if !failed.is_empty() {
         eprintln!(
-            "sweep {}: {} robot(s) failed (rows with `error: ...`), first {:?}",
+            "sweep {}: {} robot(s) failed (rows with `error: ...`; `--resume` computes them again), first {:?}",
             fam.name,
             failed.len(),
             &failed[..failed.len().min(10)]

@@ -5,7 +5,8 @@
 //! line to match) and a header
 //! `index,<params...>,<result columns...>`. Rows are appended (and flushed) as robots finish, in
 //! completion order; `--resume` reads the rows already present and skips those indices, so an
-//! interrupted sweep resumes without repeating work (a torn last line is discarded). A shard
+//! interrupted sweep resumes without repeating work (a torn last line is discarded, and rows of
+//! robots that failed, `error: ...` in the first result column, are computed again). A shard
 //! `i/n` (0-based) takes the members with `index % n == i`. [`merge`] joins shard files,
 //! checking that every index appears exactly once and that the columns agree.
 
@@ -81,7 +82,23 @@ fn io(file: &Path) -> impl Fn(std::io::Error) -> SweepError + '_ {
 }
 
 /// Read the indices already present in a sweep CSV (for resuming), checking its header.
-fn existing(path: &Path, comment: &str, header: &str) -> Result<(Vec<usize>, bool), SweepError> {
+/// Whether a row of an existing output is kept on `--resume`: complete (as many columns as the
+/// header, a numeric index) and not a failure (first result column `error: ...`, retried).
+fn reusable(line: &str, ncols: usize, first_result: usize) -> bool {
+    let cols: Vec<&str> = line.split(',').collect();
+    cols.len() == ncols
+        && cols[0].parse::<usize>().is_ok()
+        && !cols.get(first_result).is_some_and(|c| c.starts_with("error:"))
+}
+
+/// Indices already computed in `path`, and whether the file must be rewritten (torn lines or
+/// failed rows to drop).
+fn existing(
+    path: &Path,
+    comment: &str,
+    header: &str,
+    first_result: usize,
+) -> Result<(Vec<usize>, bool), SweepError> {
     let f = std::fs::File::open(path).map_err(io(path))?;
     let mut done = Vec::new();
     let mut lines = std::io::BufReader::new(f).lines();
@@ -124,12 +141,11 @@ fn existing(path: &Path, comment: &str, header: &str) -> Result<(Vec<usize>, boo
     let mut torn = false;
     for l in lines {
         let l = l.map_err(io(path))?;
-        let cols: Vec<&str> = l.split(',').collect();
-        if cols.len() != ncols {
-            torn = true; // interrupted write: discarded and rewritten below
+        if !reusable(&l, ncols, first_result) {
+            torn = true; // interrupted write or failed robot: dropped, rewritten and recomputed
             continue;
         }
-        if let Ok(i) = cols[0].parse() {
+        if let Some(Ok(i)) = l.split(',').next().map(str::parse) {
             done.push(i);
         }
     }
@@ -196,17 +212,18 @@ where
     }
     let mut done: Vec<usize> = Vec::new();
     if resume && out.exists() {
-        let (d, torn) = existing(out, &comment, &header)?;
+        let first_result = 1 + family.params.len();
+        let (d, torn) = existing(out, &comment, &header, first_result)?;
         done = d;
         if torn {
-            // Rewrite the file without the torn line (atomically).
+            // Rewrite the file without the torn line and the failed rows (atomically).
             let text = std::fs::read_to_string(out).map_err(io(out))?;
             let ncols = header.split(',').count();
             // The comment and header are written anew: they may be the torn part (a file
             // killed before its header was complete); `existing` checked any that are there.
             let mut keep = format!("{comment}\n{header}\n");
             for l in text.lines().skip(2) {
-                if l.split(',').count() == ncols {
+                if reusable(l, ncols, first_result) {
                     keep.push_str(l);
                     keep.push('\n');
                 }
@@ -456,6 +473,15 @@ mod tests {
         std::fs::write(&torn, "# family=t mem").unwrap();
         assert_eq!(run_sweep(&f, &["det"], verdict, &torn, Shard::ALL, true, &|_, _| {}).unwrap(), f.len());
         assert_eq!(read_table(&torn).unwrap().rows, read_table(&full).unwrap().rows);
+        // A failed robot's row (`error: ...`) is computed again on resume.
+        let failed = dir.join("failed.csv");
+        let text = std::fs::read_to_string(&full).unwrap();
+        let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+        let (head, _) = lines[4].rsplit_once(',').unwrap();
+        lines[4] = format!("{head},error: boom");
+        std::fs::write(&failed, lines.join("\n") + "\n").unwrap();
+        assert_eq!(run_sweep(&f, &["det"], verdict, &failed, Shard::ALL, true, &|_, _| {}).unwrap(), 1);
+        assert_eq!(read_table(&failed).unwrap().rows, read_table(&full).unwrap().rows);
         // A settings fingerprint: resume and merge refuse rows computed with other settings.
         let (sa, sb) = (dir.join("sa.csv"), dir.join("sb.csv"));
         let (ia, ib) = (fingerprint("eps = 1e-3"), fingerprint("eps = 1e-4"));
