@@ -24,7 +24,8 @@ pub struct ScanOpts {
     /// Threshold on mu (default 1e-3).
     #[arg(long)]
     pub eps: Option<f64>,
-    /// Sampled poses per robot (default 2000 for scan, 300 for sweep).
+    /// Sampled poses per robot (default 2000 for scan, 300 for sweep); 3R scans add
+    /// `cusp_samples` (default 40) around each cusp, so the reported count can be larger.
     #[arg(long)]
     pub poses: Option<usize>,
     /// Seed of the pose sampling (default 1).
