@@ -71,16 +71,44 @@ impl Default for ScanSettings {
     }
 }
 
+/// Largest accepted [`ScanSettings::poses`] and [`ScanSettings::cusp_samples`] (refinement passes
+/// double them up to [`ScanSettings::refine`] times): bounds the sample memory.
+pub const MAX_POSES: usize = 1_000_000;
+
+/// Largest accepted [`ScanSettings::refine`] (each pass may double the cells and the poses).
+pub const MAX_REFINE: usize = 6;
+
 impl ScanSettings {
-    /// Check the scan's own fields (`poses >= 1`, `boundary_fraction` in [0, 1]); the aspect
-    /// settings are checked when the map is built. Callers that write files (sweeps) call
-    /// this first, so that a bad setting fails before anything is written.
+    /// Check the scan's own fields (`poses` in 1..=[`MAX_POSES`], `cusp_samples <= MAX_POSES`,
+    /// `refine <= MAX_REFINE`, `cusps.grid` in 1..=4096, positive cusp tolerances,
+    /// `boundary_fraction` in [0, 1]); the aspect settings are checked when the map is built.
+    /// Callers that write files (sweeps) call this first, so that a bad setting fails before
+    /// anything is written.
     ///
     /// # Errors
     /// [`ScanError::Settings`] naming the field.
     pub fn validate(&self) -> Result<(), ScanError> {
-        if self.poses == 0 {
-            return Err(ScanError::Settings("poses must be >= 1".into()));
+        if self.poses == 0 || self.poses > MAX_POSES {
+            return Err(ScanError::Settings(format!("poses must be in 1..={MAX_POSES}, got {}", self.poses)));
+        }
+        if !(1..=4096).contains(&self.cusps.grid) {
+            return Err(ScanError::Settings(format!(
+                "cusps.grid must be in 1..=4096, got {}",
+                self.cusps.grid
+            )));
+        }
+        let positive = |x: f64| x > 0.0 && x.is_finite();
+        if !positive(self.cusps.tol) || !positive(self.cusps.tol_dedupe) {
+            return Err(ScanError::Settings("cusps.tol and cusps.tol_dedupe must be finite and > 0".into()));
+        }
+        if self.refine > MAX_REFINE {
+            return Err(ScanError::Settings(format!("refine must be <= {MAX_REFINE}, got {}", self.refine)));
+        }
+        if self.cusp_samples > MAX_POSES {
+            return Err(ScanError::Settings(format!(
+                "cusp_samples must be <= {MAX_POSES}, got {}",
+                self.cusp_samples
+            )));
         }
         if !(0.0..=1.0).contains(&self.boundary_fraction) {
             return Err(ScanError::Settings("boundary_fraction must be in [0, 1]".into()));
@@ -583,6 +611,32 @@ pub fn plan_witness(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Out-of-range settings are refused with the field named, before any allocation (a huge
+    /// `poses` or `cusps.grid` used to abort with a capacity overflow / failed allocation).
+    #[test]
+    fn validate_names_out_of_range_fields() {
+        let ok = ScanSettings::default();
+        assert!(ok.validate().is_ok());
+        let cases: [(ScanSettings, &str); 6] = [
+            (ScanSettings { poses: 0, ..ok.clone() }, "poses"),
+            (ScanSettings { poses: usize::MAX, ..ok.clone() }, "poses"),
+            (ScanSettings { cusp_samples: MAX_POSES + 1, ..ok.clone() }, "cusp_samples"),
+            (ScanSettings { refine: MAX_REFINE + 1, ..ok.clone() }, "refine"),
+            (ScanSettings { boundary_fraction: f64::NAN, ..ok.clone() }, "boundary_fraction"),
+            (
+                ScanSettings {
+                    cusps: CuspSettings { grid: 1 << 40, ..CuspSettings::default() },
+                    ..ok.clone()
+                },
+                "cusps.grid",
+            ),
+        ];
+        for (s, field) in cases {
+            let e = s.validate().unwrap_err().to_string();
+            assert!(e.contains(field), "`{e}` does not name `{field}`");
+        }
+    }
     use crate::kinematics::scaled_det;
     use crate::robot::bundled;
 
