@@ -1,9 +1,12 @@
 //! Resumable, shardable sweeps over a robot [`Family`], writing one CSV row per robot.
 //!
-//! The CSV starts with a comment line `# family=<name> members=<N> shard=<i>/<n>` and a header
+//! The CSV starts with a comment line `# family=<name> members=<N> shard=<i>/<n>` (then
+//! ` settings=<fingerprint>` when written by [`run_sweep_tagged`]; `--resume` needs the whole
+//! line to match) and a header
 //! `index,<params...>,<result columns...>`. Rows are appended (and flushed) as robots finish, in
 //! completion order; `--resume` reads the rows already present and skips those indices, so an
-//! interrupted sweep resumes without repeating work (a torn last line is discarded). A shard
+//! interrupted sweep resumes without repeating work (a torn last line is discarded, and rows of
+//! robots that failed, `error: ...` in the first result column, are computed again). A shard
 //! `i/n` (0-based) takes the members with `index % n == i`. [`merge`] joins shard files,
 //! checking that every index appears exactly once and that the columns agree.
 
@@ -21,12 +24,12 @@ use thiserror::Error;
 #[non_exhaustive]
 pub enum SweepError {
     /// I/O on the output file.
-    #[error("{file}: {source}")]
+    #[error("{file}: {cause}")]
     Io {
         /// File.
         file: String,
-        /// Cause.
-        source: std::io::Error,
+        /// Cause (named `cause`, not `source`: the message holds it, `{:#}` would repeat it).
+        cause: std::io::Error,
     },
     /// An existing or input CSV does not match this sweep.
     #[error("{file}: {reason}")]
@@ -75,15 +78,55 @@ impl Shard {
 pub type Row = Vec<(String, String)>;
 
 fn io(file: &Path) -> impl Fn(std::io::Error) -> SweepError + '_ {
-    move |source| SweepError::Io { file: file.display().to_string(), source }
+    move |cause| SweepError::Io { file: file.display().to_string(), cause }
 }
 
 /// Read the indices already present in a sweep CSV (for resuming), checking its header.
-fn existing(path: &Path, header: &str) -> Result<(Vec<usize>, bool), SweepError> {
+/// Whether a row of an existing output is kept on `--resume`: complete (as many columns as the
+/// header, a numeric index) and not a failure (first result column `error: ...`, retried).
+fn reusable(line: &str, ncols: usize, first_result: usize) -> bool {
+    let cols: Vec<&str> = line.split(',').collect();
+    cols.len() == ncols
+        && cols[0].parse::<usize>().is_ok()
+        && !cols.get(first_result).is_some_and(|c| c.starts_with("error:"))
+}
+
+/// Indices already computed in `path`, and whether the file must be rewritten (torn lines or
+/// failed rows to drop).
+fn existing(
+    path: &Path,
+    comment: &str,
+    header: &str,
+    first_result: usize,
+) -> Result<(Vec<usize>, bool), SweepError> {
     let f = std::fs::File::open(path).map_err(io(path))?;
     let mut done = Vec::new();
     let mut lines = std::io::BufReader::new(f).lines();
-    let _comment = lines.next();
+    // The comment names the family, its size and the shard: resuming another family's or
+    // another shard's file would mix their rows.
+    match lines.next() {
+        Some(Ok(c)) if c == comment => {}
+        // Torn while the first line was written: nothing follows it.
+        Some(Ok(c)) if comment.starts_with(c.as_str()) => {
+            return match lines.next() {
+                None => Ok((done, true)),
+                Some(_) => Err(SweepError::Mismatch {
+                    file: path.display().to_string(),
+                    reason: format!(
+                        "cannot resume: its first line `{c}` differs from this sweep's `{comment}`"
+                    ),
+                }),
+            }
+        }
+        Some(Ok(c)) => {
+            return Err(SweepError::Mismatch {
+                file: path.display().to_string(),
+                reason: format!("cannot resume: its first line `{c}` differs from this sweep's `{comment}`"),
+            })
+        }
+        Some(Err(e)) => return Err(io(path)(e)),
+        None => return Ok((done, true)),
+    }
     match lines.next() {
         Some(Ok(h)) if h == header => {}
         Some(Ok(h)) => {
@@ -98,12 +141,11 @@ fn existing(path: &Path, header: &str) -> Result<(Vec<usize>, bool), SweepError>
     let mut torn = false;
     for l in lines {
         let l = l.map_err(io(path))?;
-        let cols: Vec<&str> = l.split(',').collect();
-        if cols.len() != ncols {
-            torn = true; // interrupted write: discarded and rewritten below
+        if !reusable(&l, ncols, first_result) {
+            torn = true; // interrupted write or failed robot: dropped, rewritten and recomputed
             continue;
         }
-        if let Ok(i) = cols[0].parse() {
+        if let Some(Ok(i)) = l.split(',').next().map(str::parse) {
             done.push(i);
         }
     }
@@ -127,24 +169,61 @@ pub fn run_sweep<F>(
 where
     F: Fn(&Robot) -> Row + Sync,
 {
+    run_sweep_tagged(family, columns, verdict, out, shard, resume, None, progress)
+}
+
+/// A stable 16-hex-digit fingerprint of a settings text (FNV-1a 64; the same on every build and
+/// platform), for [`run_sweep_tagged`].
+pub fn fingerprint(text: &str) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in text.bytes() {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    format!("{h:016x}")
+}
+
+/// [`run_sweep`] with a settings fingerprint written into the comment line
+/// (`settings=<id>`, e.g. [`fingerprint`] of the serialised scan settings): `--resume` then
+/// refuses a file computed with other settings, and [`merge`] refuses shards that differ.
+#[allow(clippy::too_many_arguments)]
+pub fn run_sweep_tagged<F>(
+    family: &Family,
+    columns: &[&str],
+    verdict: F,
+    out: &Path,
+    shard: Shard,
+    resume: bool,
+    settings: Option<&str>,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<usize, SweepError>
+where
+    F: Fn(&Robot) -> Row + Sync,
+{
     let header = std::iter::once("index".to_string())
         .chain(family.params.iter().cloned())
         .chain(columns.iter().map(|c| c.to_string()))
         .collect::<Vec<_>>()
         .join(",");
-    let comment =
+    let mut comment =
         format!("# family={} members={} shard={}/{}", family.name, family.len(), shard.index, shard.count);
+    if let Some(id) = settings {
+        comment.push_str(&format!(" settings={id}"));
+    }
     let mut done: Vec<usize> = Vec::new();
     if resume && out.exists() {
-        let (d, torn) = existing(out, &header)?;
+        let first_result = 1 + family.params.len();
+        let (d, torn) = existing(out, &comment, &header, first_result)?;
         done = d;
         if torn {
-            // Rewrite the file without the torn line (atomically).
+            // Rewrite the file without the torn line and the failed rows (atomically).
             let text = std::fs::read_to_string(out).map_err(io(out))?;
             let ncols = header.split(',').count();
-            let mut keep = String::new();
-            for (k, l) in text.lines().enumerate() {
-                if k < 2 || l.split(',').count() == ncols {
+            // The comment and header are written anew: they may be the torn part (a file
+            // killed before its header was complete); `existing` checked any that are there.
+            let mut keep = format!("{comment}\n{header}\n");
+            for l in text.lines().skip(2) {
+                if reusable(l, ncols, first_result) {
                     keep.push_str(l);
                     keep.push('\n');
                 }
@@ -213,6 +292,8 @@ pub struct SweepTable {
     pub family: String,
     /// Number of family members from the comment line.
     pub members: usize,
+    /// Settings fingerprint from the comment line (`settings=`), when the sweep wrote one.
+    pub settings: Option<String>,
     /// Column names (first is `index`).
     pub header: Vec<String>,
     /// Rows by index (all columns as text, including the index).
@@ -231,6 +312,7 @@ pub fn read_table(path: &Path) -> Result<SweepTable, SweepError> {
     let members: usize = get("members=").and_then(|m| m.parse().ok()).ok_or_else(|| {
         SweepError::Mismatch { file: file.clone(), reason: "no `members=` in the comment line".into() }
     })?;
+    let settings = get("settings=");
     let header: Vec<String> = lines.next().unwrap_or("").split(',').map(str::to_string).collect();
     let mut rows = BTreeMap::new();
     for l in lines {
@@ -249,7 +331,7 @@ pub fn read_table(path: &Path) -> Result<SweepTable, SweepError> {
             });
         }
     }
-    Ok(SweepTable { family, members, header, rows })
+    Ok(SweepTable { family, members, settings, header, rows })
 }
 
 /// Merge shard CSVs into one file sorted by index; every member must appear exactly once.
@@ -267,6 +349,16 @@ pub fn merge(inputs: &[&Path], out: &Path) -> Result<SweepTable, SweepError> {
                         reason: "family, member count or columns differ from the first input".into(),
                     });
                 }
+                if t.settings != m.settings {
+                    return Err(SweepError::Mismatch {
+                        file,
+                        reason: format!(
+                            "computed with other settings (settings={}) than the first input (settings={})",
+                            t.settings.as_deref().unwrap_or("?"),
+                            m.settings.as_deref().unwrap_or("?")
+                        ),
+                    });
+                }
                 for (k, v) in t.rows {
                     if m.rows.insert(k, v).is_some() {
                         return Err(SweepError::Mismatch {
@@ -282,6 +374,12 @@ pub fn merge(inputs: &[&Path], out: &Path) -> Result<SweepTable, SweepError> {
         file: out.display().to_string(),
         reason: "no inputs".into(),
     })?;
+    if let Some(k) = m.rows.keys().find(|&&k| k >= m.members) {
+        return Err(SweepError::Mismatch {
+            file: out.display().to_string(),
+            reason: format!("index {k} is outside the family's 0..{} members", m.members),
+        });
+    }
     let missing: Vec<usize> = (0..m.members).filter(|i| !m.rows.contains_key(i)).take(10).collect();
     if !missing.is_empty() {
         return Err(SweepError::Mismatch {
@@ -293,7 +391,9 @@ pub fn merge(inputs: &[&Path], out: &Path) -> Result<SweepTable, SweepError> {
             ),
         });
     }
-    let mut text = format!("# family={} members={} shard=0/1\n{}\n", m.family, m.members, m.header.join(","));
+    let tag = m.settings.as_ref().map(|id| format!(" settings={id}")).unwrap_or_default();
+    let mut text =
+        format!("# family={} members={} shard=0/1{tag}\n{}\n", m.family, m.members, m.header.join(","));
     for v in m.rows.values() {
         text.push_str(&v.join(","));
         text.push('\n');
@@ -337,6 +437,18 @@ mod tests {
         assert_eq!(m.rows, read_table(&full).unwrap().rows);
         // Missing shard: merge refuses.
         assert!(merge(&refs[..2], &dir.join("bad.csv")).is_err());
+        // A row index beyond the member count: merge refuses.
+        let extra = dir.join("extra.csv");
+        let mut text = std::fs::read_to_string(&parts[0]).unwrap();
+        let (_, rest) = text.lines().nth(2).unwrap().split_once(',').unwrap();
+        let row = format!("{},{rest}\n", f.len());
+        text.push_str(&row);
+        std::fs::write(&extra, text).unwrap();
+        let r = merge(&[extra.as_path(), refs[1], refs[2]], &dir.join("bad.csv"));
+        assert!(
+            matches!(&r, Err(SweepError::Mismatch { reason, .. }) if reason.contains("outside")),
+            "{r:?}"
+        );
         // Duplicate shard: merge refuses.
         assert!(merge(&[refs[0], refs[0], refs[1], refs[2]], &dir.join("bad.csv")).is_err());
         // Interrupted sweep: keep the first 5 rows and a torn line, then resume.
@@ -350,6 +462,46 @@ mod tests {
         // Resuming a complete sweep computes nothing.
         assert_eq!(run_sweep(&f, &["det"], verdict, &partial, Shard::ALL, true, &|_, _| {}).unwrap(), 0);
         assert!(Shard::parse("3/3").is_err() && Shard::parse("1/0").is_err() && Shard::parse("x").is_err());
+        // Resuming another shard's file is refused and leaves it as it was.
+        let before = std::fs::read_to_string(&parts[0]).unwrap();
+        let r = run_sweep(&f, &["det"], verdict, &parts[0], Shard { index: 1, count: 3 }, true, &|_, _| {});
+        assert!(matches!(r, Err(SweepError::Mismatch { .. })), "{r:?}");
+        assert_eq!(std::fs::read_to_string(&parts[0]).unwrap(), before);
+        // Killed while the first line was written: the resumed file gets its comment and
+        // header back and equals the full sweep.
+        let torn = dir.join("torn.csv");
+        std::fs::write(&torn, "# family=t mem").unwrap();
+        assert_eq!(run_sweep(&f, &["det"], verdict, &torn, Shard::ALL, true, &|_, _| {}).unwrap(), f.len());
+        assert_eq!(read_table(&torn).unwrap().rows, read_table(&full).unwrap().rows);
+        // A failed robot's row (`error: ...`) is computed again on resume.
+        let failed = dir.join("failed.csv");
+        let text = std::fs::read_to_string(&full).unwrap();
+        let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+        let (head, _) = lines[4].rsplit_once(',').unwrap();
+        lines[4] = format!("{head},error: boom");
+        std::fs::write(&failed, lines.join("\n") + "\n").unwrap();
+        assert_eq!(run_sweep(&f, &["det"], verdict, &failed, Shard::ALL, true, &|_, _| {}).unwrap(), 1);
+        assert_eq!(read_table(&failed).unwrap().rows, read_table(&full).unwrap().rows);
+        // A settings fingerprint: resume and merge refuse rows computed with other settings.
+        let (sa, sb) = (dir.join("sa.csv"), dir.join("sb.csv"));
+        let (ia, ib) = (fingerprint("eps = 1e-3"), fingerprint("eps = 1e-4"));
+        assert_ne!(ia, ib);
+        // FNV-1a 64 test vectors: stable across builds.
+        assert_eq!(
+            (fingerprint("").as_str(), fingerprint("a").as_str()),
+            ("cbf29ce484222325", "af63dc4c8601ec8c")
+        );
+        let a0 = Shard { index: 0, count: 2 };
+        let a1 = Shard { index: 1, count: 2 };
+        run_sweep_tagged(&f, &["det"], verdict, &sa, a0, false, Some(&ia), &|_, _| {}).unwrap();
+        run_sweep_tagged(&f, &["det"], verdict, &sb, a1, false, Some(&ib), &|_, _| {}).unwrap();
+        let r = run_sweep_tagged(&f, &["det"], verdict, &sb, a1, true, Some(&ia), &|_, _| {});
+        assert!(matches!(r, Err(SweepError::Mismatch { .. })), "{r:?}");
+        assert!(merge(&[sa.as_path(), sb.as_path()], &dir.join("bad.csv")).is_err());
+        run_sweep_tagged(&f, &["det"], verdict, &sb, a1, false, Some(&ia), &|_, _| {}).unwrap();
+        let m = merge(&[sa.as_path(), sb.as_path()], &dir.join("tagged.csv")).unwrap();
+        assert_eq!(m.settings.as_deref(), Some(ia.as_str()));
+        assert_eq!(read_table(&dir.join("tagged.csv")).unwrap().settings, m.settings);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
