@@ -42,6 +42,11 @@ fn expected_exit_codes_decide_success_and_the_readme_survives_a_rerun() {
     assert_eq!(jobs[1]["exit_code"], 1);
     assert_eq!(jobs[1]["ok"], true);
     assert_eq!(jobs[1]["result"]["status"], "infeasible", "{}", jobs[1]);
+    let files: Vec<&str> = jobs[0]["files"].as_array().unwrap().iter().map(|f| f.as_str().unwrap()).collect();
+    assert_eq!(files, ["fk/stderr.txt", "fk/stdout.txt"], "the summary lists every file a job wrote");
+    for f in files {
+        assert!(dir.join("results/t").join(f).is_file(), "{f} listed but missing");
+    }
     // 2. a hand-written README in the results directory survives the re-run; the same blocked
     //    command without expect_exit now fails the experiment (exit 1), the other job still runs
     std::fs::write(dir.join("results/t/README.md"), "notes\n").unwrap();

@@ -88,6 +88,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
             secs
         );
         let stdout_json: Option<serde_json::Value> = serde_json::from_slice(&stdout).ok();
+        let files = output_files(&out);
         jobs.push(serde_json::json!({
             "name": j.name,
             "command": words.join(" ").replace(&staging.display().to_string(), &final_dir.display().to_string()),
@@ -96,6 +97,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
             "ok": ok,
             "seconds": secs,
             "result": stdout_json,
+            "files": files,
             "stderr_tail": String::from_utf8_lossy(&stderr).lines().rev().take(5).collect::<Vec<_>>().into_iter().rev().collect::<Vec<_>>(),
         }));
     }
@@ -136,4 +138,25 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         final_dir.display()
     );
     Ok(if failed > 0 { ExitCode::from(1) } else { ExitCode::SUCCESS })
+}
+
+/// The files a job wrote into its directory (paths relative to `results/<name>/`, sorted):
+/// figures (PNG), tables (CSV) and summaries, so that `summary.json` lists every output.
+fn output_files(dir: &std::path::Path) -> Vec<String> {
+    fn walk(d: &std::path::Path, prefix: &str, out: &mut Vec<String>) {
+        let Ok(rd) = std::fs::read_dir(d) else { return };
+        for e in rd.flatten() {
+            let name = format!("{prefix}/{}", e.file_name().to_string_lossy());
+            match e.file_type() {
+                Ok(t) if t.is_dir() => walk(&e.path(), &name, out),
+                Ok(_) => out.push(name),
+                Err(_) => {}
+            }
+        }
+    }
+    let mut out = Vec::new();
+    let job = dir.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
+    walk(dir, &job, &mut out);
+    out.sort();
+    out
 }
