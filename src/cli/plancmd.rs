@@ -29,13 +29,15 @@ pub enum PlanCmd {
 #[derive(Args, Debug, Clone)]
 pub struct MapOpts {
     /// Build an aspect map (grid over the joint limits, eps of the OCP) to skip pairs in
-    /// different components and seed the OCPs with its paths: `auto` (for 3R position robots
-    /// only), `on`, `off`.
+    /// different components and seed the OCPs with its paths: `auto` (= on), `on`, `off`
+    /// (straight-line seeds, no connectivity test).
     #[arg(long, default_value = "auto")]
     pub map: String,
-    /// Grid resolution per relevant joint of the aspect map.
-    #[arg(long, default_value_t = 256)]
-    pub map_resolution: usize,
+    /// Grid resolution per relevant joint of the aspect map. Default 256 for position (3R)
+    /// robots, 40 for pose robots (a 6R arm's det J depends on 4 joints: 40^4 cells, a few
+    /// seconds and about 100 MB).
+    #[arg(long)]
+    pub map_resolution: Option<usize>,
     /// Scene file (TOML: obstacles and margin). Turns the aspect map on, as a collision-checked
     /// roadmap over all joints: pairs it cannot join are skipped and the OCPs start from its
     /// collision-free paths.
@@ -423,7 +425,7 @@ fn build_map(
     let on = match m.map.as_str() {
         "on" => true,
         "off" => false,
-        "auto" => robot.task == Task::Position || m.scene.is_some(),
+        "auto" => true,
         other => bail!("--map: `{other}` is not one of auto, on, off"),
     };
     if let Some(cm) = load_collision(robot, m.scene.as_deref())? {
@@ -443,7 +445,7 @@ fn build_map(
     }
     let settings = aspects::AspectSettings {
         eps,
-        resolution: vec![m.map_resolution],
+        resolution: vec![m.map_resolution.unwrap_or(if robot.task == Task::Position { 256 } else { 40 })],
         ..aspects::AspectSettings::default()
     };
     Ok((Some(aspects::build(robot, &settings).context("building the aspect map")?), None))

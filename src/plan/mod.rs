@@ -202,7 +202,8 @@ pub fn plan_pairs(
 
 /// [`plan_pairs`] with explicit [`PlanOptions`].
 ///
-/// Order of work: the aspect-map queries of all pairs (parallel); then the representatives of
+/// Order of work: the aspect-map connectivity of all pairs (parallel; each solved pair asks
+/// the map for its seed path just before its solve); then the representatives of
 /// the copy classes, then the remaining copies (each copy reuses its representative's shifted
 /// result when allowed, else is solved), each phase in increasing lower-bound order on a
 /// pool of rayon workers.
@@ -218,19 +219,12 @@ pub fn plan_pairs_with(
     use std::sync::Mutex;
     s.validate().map_err(OcpError::from)?;
     let t0 = std::time::Instant::now();
-    // 1. aspect-map queries
-    let conns: Vec<(Option<bool>, Option<Vec<Vec<f64>>>)> = pairs
+    // 1. aspect-map connectivity of all pairs (parallel; cheap: two cell look-ups each). The
+    //    paths, which cost a search and a dense re-check each, are asked only for the pairs
+    //    that are actually solved (after pruning and copy reuse).
+    let conns: Vec<Option<bool>> = pairs
         .par_iter()
-        .map(|(q0, qt)| match map {
-            None => (None, None),
-            Some(m) => match m.path(q0, qt, path_settings) {
-                Ok(p) if p.status == PathStatus::Connected => (Some(true), Some(p.waypoints)),
-                Ok(p) if p.status == PathStatus::NotConnected || p.status == PathStatus::NotLocated => {
-                    (Some(false), None)
-                }
-                _ => (Some(true), None),
-            },
-        })
+        .map(|(q0, qt)| map.map(|m| m.connected(q0, qt).map(|c| c.same_component).unwrap_or(false)))
         .collect();
     let lb: Vec<f64> = pairs.iter().map(|(a, b)| duration_lower_bound(robot, a, b)).collect();
     // 2. copy classes among the pairs that will be solved
@@ -238,7 +232,7 @@ pub fn plan_pairs_with(
     if opts.reuse_copies {
         let mut first: std::collections::HashMap<Vec<i64>, usize> = std::collections::HashMap::new();
         for (i, (q0, qt)) in pairs.iter().enumerate() {
-            if conns[i].0 == Some(false) {
+            if conns[i] == Some(false) {
                 continue;
             }
             match first.entry(copy_key(q0, qt)) {
@@ -255,20 +249,21 @@ pub fn plan_pairs_with(
     let solved = AtomicUsize::new(0);
     let run_one = |index: usize| {
         let (q0, qt) = &pairs[index];
-        let (connected, path) = &conns[index];
-        let mk = |result: OcpResult, copy_of: Option<usize>, pruned: bool| PairOutcome {
+        let connected = &conns[index];
+        let mk = |result: OcpResult, copy_of: Option<usize>, pruned: bool, path_points: usize| PairOutcome {
             index,
             q0: q0.clone(),
             qt: qt.clone(),
             connected: *connected,
-            path_points: path.as_ref().map(|p| p.len()).unwrap_or(0),
+            path_points,
             lower_bound: lb[index],
             copy_of,
             pruned,
             result,
         };
         if *connected == Some(false) {
-            let r = ocp::solve_pair(robot, q0, qt, Connection::NotConnected, s).map(|r| mk(r, None, false));
+            let r =
+                ocp::solve_pair(robot, q0, qt, Connection::NotConnected, s).map(|r| mk(r, None, false, 0));
             *slots[index].lock().unwrap() = Some(r);
             return;
         }
@@ -281,7 +276,7 @@ pub fn plan_pairs_with(
                 _ => None,
             });
             if let Some(r) = reuse {
-                let out = mk(r, Some(rep), false);
+                let out = mk(r, Some(rep), false, 0);
                 if out.result.status == OcpStatus::Optimal {
                     let mut b = best_t.lock().unwrap();
                     *b = b.min(out.result.t.unwrap_or(f64::INFINITY));
@@ -295,16 +290,22 @@ pub fn plan_pairs_with(
             if let Ok(r) = r.as_mut() {
                 r.status = OcpStatus::Pruned;
             }
-            *slots[index].lock().unwrap() = Some(r.map(|r| mk(r, None, true)));
+            *slots[index].lock().unwrap() = Some(r.map(|r| mk(r, None, true, 0)));
             return;
         }
-        let conn = match path {
+        // The map's path seeds the OCP; a straight line when the path query fails.
+        let path: Option<Vec<Vec<f64>>> = map.and_then(|m| match m.path(q0, qt, path_settings) {
+            Ok(p) if p.status == PathStatus::Connected => Some(p.waypoints),
+            _ => None,
+        });
+        let path_points = path.as_ref().map(|p| p.len()).unwrap_or(0);
+        let conn = match &path {
             Some(p) => Connection::Path(p),
             None => Connection::Straight,
         };
         solved.fetch_add(1, Ordering::Relaxed);
         let r = ocp::solve_pair_with_collision(robot, q0, qt, conn, s, opts.collision.as_deref())
-            .map(|r| mk(r, None, false));
+            .map(|r| mk(r, None, false, path_points));
         if let Ok(o) = &r {
             if o.result.status == OcpStatus::Optimal {
                 let mut b = best_t.lock().unwrap();
