@@ -88,6 +88,14 @@ pub struct OcpSettings {
     /// Step tolerance: a feasible iterate whose QP step is below this (scaled infinity norm,
     /// trust region inactive) is accepted as optimal. Default 1e-9.
     pub tol_step: f64,
+    /// KKT tolerance of the accepted-step test: an accepted step (trust region inactive) whose
+    /// end point is feasible (`tol_feas`) and whose Lagrangian gradient (objective gradient
+    /// plus the constraint Jacobian times the step QP's multipliers, scaled variables) and
+    /// complementarity products are below `tol_kkt * max(1, |objective|)` ends the SQP as
+    /// `optimal` without the confirming QP; 0 disables the test. Default 1e-6 (the iterate at
+    /// which `tol_opt` would stop one QP later on the 3R bench pairs; 1e-5 stops one QP
+    /// earlier still, at a T* differing by ~1.6e-7 relative).
+    pub tol_kkt: f64,
     /// Maximum number of SQP iterations (QP solves, including rejected steps). Default 300.
     pub max_iter: usize,
     /// Initial trust-region radius (scaled infinity norm: q in rad, qd / qd_max, qdd / qdd_max,
@@ -199,6 +207,7 @@ impl Default for OcpSettings {
             tol_feas: 1e-7,
             tol_opt: 1e-7,
             tol_step: 1e-9,
+            tol_kkt: 1e-6,
             max_iter: 300,
             tr_init: 0.05,
             tr_rate_weight: 2.0,
@@ -283,6 +292,9 @@ impl OcpSettings {
         pos("tol_feas", self.tol_feas)?;
         pos("tol_opt", self.tol_opt)?;
         pos("tol_step", self.tol_step)?;
+        if !(self.tol_kkt >= 0.0 && self.tol_kkt.is_finite()) {
+            return bad("tol_kkt", self.tol_kkt, "must be >= 0 and finite");
+        }
         if self.max_iter == 0 {
             return bad("max_iter", 0.0, "must be at least 1");
         }

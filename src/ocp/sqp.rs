@@ -26,7 +26,9 @@
 //! at `z + d`). *Penalty*: when the QP cannot reduce the linearised
 //! violation to half the current violation (and to `tol_feas`), `rho` is raised tenfold (up to `rho_max`) and the
 //! QP re-solved. *Statuses*: `optimal` when the violation is below `tol_feas` and the predicted
-//! merit decrease below `tol_opt` (or the step below `tol_step`); `infeasible` when a
+//! merit decrease below `tol_opt` (or the step below `tol_step`), or already after an accepted
+//! step whose end point is feasible and whose KKT residual with the step's QP multipliers is
+//! below `tol_kkt` (saves the confirming QP); `infeasible` when a
 //! stationary point of the violation is reached at `rho_max` or the trust region collapses
 //! at an infeasible point; `max_iter`; `numerical_error` when clarabel fails repeatedly.
 //!
@@ -327,6 +329,36 @@ impl<'p, 'a> Qp<'p, 'a> {
         let mut q: Vec<f64> = grad.iter().map(|g| g / rho).collect();
         q.extend(std::iter::repeat_n(1.0, self.n_slack));
         q
+    }
+
+    /// KKT residual at `z` (with objective gradient `grad`, scaled constraints `c` and
+    /// Jacobian values `jac` evaluated there) for the multipliers `lam` of a QP solved at an
+    /// earlier iterate (rows in this layout's order, merit units): the infinity norms of the
+    /// Lagrangian gradient `grad + A(z)' lam` over the step variables and of the
+    /// complementarity products `|lam_r| * slack_r(z)` of the inequality and box rows.
+    fn kkt_residual(&self, grad: &[f64], c: &[f64], jac: &[f64], z: &[f64], lam: &[f64]) -> (f64, f64) {
+        let md = self.p.m_dyn();
+        let nl = self.p.m_nl();
+        let mut r = grad.to_vec();
+        for (t, &(row, col)) in self.jac_pat.iter().enumerate() {
+            let v = if row < md { jac[t] } else { -jac[t] };
+            r[col] += v * lam[row];
+        }
+        for (l, &(a0, a1)) in self.links.iter().enumerate() {
+            r[a0] -= lam[nl + l];
+            r[a1] += lam[nl + l];
+        }
+        let rb = nl + self.links.len();
+        let mut comp = 0.0f64;
+        for i in 0..self.nv {
+            let (lu, ll) = (lam[rb + i], lam[rb + self.nv + i]);
+            r[i] += lu - ll;
+            comp = comp.max(lu.abs() * (self.hi[i] - z[i])).max(ll.abs() * (z[i] - self.lo[i]));
+        }
+        for row in md..nl {
+            comp = comp.max(lam[row].abs() * c[row].max(0.0));
+        }
+        (r.iter().fold(0.0f64, |a, v| a.max(v.abs())), comp)
     }
 
     fn cones(&self) -> Vec<SupportedConeT<f64>> {
@@ -799,6 +831,22 @@ pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
             eval_ms += t4.elapsed().as_secs_f64() * 1e3;
             y.copy_from_slice(&step_y[..m_nl]);
             accepted += 1;
+            // KKT test at the accepted point with the step's multipliers: stops without the QP
+            // that would only confirm convergence
+            if s.tol_kkt > 0.0 && !tr_active {
+                let (_, vnew) = merit(p, e.f, &e.c, rho);
+                let (stat, comp) = qp.kkt_residual(&e.grad, &e.c, &e.jac, &z, &step_y);
+                let tol = s.tol_kkt * e.f.abs().max(1.0);
+                if s.verbose {
+                    eprintln!(
+                        "      kkt: viol {vnew:.2e} stationarity {stat:.2e} complementarity {comp:.2e}"
+                    );
+                }
+                if vnew <= s.tol_feas && stat <= tol && comp <= tol {
+                    status = SqpStatus::Optimal;
+                    break;
+                }
+            }
             if ratio > 0.75 && tr_active {
                 delta = (s.tr_grow * delta).min(s.tr_max);
             } else if ratio < 0.25 {
