@@ -170,6 +170,13 @@ pub struct OcpSettings {
     /// predicted decrease; 0 gives the classical monotone test. Default 5 (halves the QP count
     /// on the 3R bench pairs: the l1 merit rejects many good steps near feasibility).
     pub nonmonotone: usize,
+    /// The trust region grows (`tr_grow`) after a successful boundary step only if the new
+    /// iterate's largest violation is at most this factor times the old one's (at least
+    /// `tol_feas`): a step that a correction saved but that left a much larger violation is
+    /// not followed by a larger one. Default 1000 (nonorth3r bench pair N = 50: 225 -> 167 IPM
+    /// iterations, other bench pairs unchanged; 3-100 cost the PtP winner pair 17-32 IPM
+    /// iterations, 1e4 loses the gain). `inf` disables the condition.
+    pub tr_grow_viol_ratio: f64,
     /// Print one line per SQP iteration to stderr. Default false.
     pub verbose: bool,
     // --- verification ---
@@ -229,6 +236,7 @@ impl Default for OcpSettings {
             qp_hard_dynamics: true,
             qp_hard_inequalities: true,
             nonmonotone: 5,
+            tr_grow_viol_ratio: 1000.0,
             verbose: false,
             verify_substeps: 40,
             verify_tol_rel: 0.01,
@@ -292,6 +300,9 @@ impl OcpSettings {
         pos("tol_feas", self.tol_feas)?;
         pos("tol_opt", self.tol_opt)?;
         pos("tol_step", self.tol_step)?;
+        if !(self.tr_grow_viol_ratio >= 1.0) {
+            return bad("tr_grow_viol_ratio", self.tr_grow_viol_ratio, "must be >= 1");
+        }
         if !(self.tol_kkt >= 0.0 && self.tol_kkt.is_finite()) {
             return bad("tol_kkt", self.tol_kkt, "must be >= 0 and finite");
         }

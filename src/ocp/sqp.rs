@@ -847,7 +847,8 @@ pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
                     break;
                 }
             }
-            if ratio > 0.75 && tr_active {
+            let (_, vnew_g) = merit(p, e.f, &e.c, rho);
+            if ratio > 0.75 && tr_active && vnew_g <= s.tr_grow_viol_ratio * vmax.max(s.tol_feas) {
                 delta = (s.tr_grow * delta).min(s.tr_max);
             } else if ratio < 0.25 {
                 delta = 0.5 * delta.min(dnorm.max(s.tr_min));
