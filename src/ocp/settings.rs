@@ -88,6 +88,14 @@ pub struct OcpSettings {
     /// Step tolerance: a feasible iterate whose QP step is below this (scaled infinity norm,
     /// trust region inactive) is accepted as optimal. Default 1e-9.
     pub tol_step: f64,
+    /// KKT tolerance of the accepted-step test: an accepted step (trust region inactive) whose
+    /// end point is feasible (`tol_feas`) and whose Lagrangian gradient (objective gradient
+    /// plus the constraint Jacobian times the step QP's multipliers, scaled variables) and
+    /// complementarity products are below `tol_kkt * max(1, |objective|)` ends the SQP as
+    /// `optimal` without the confirming QP; 0 disables the test. Default 1e-6 (the iterate at
+    /// which `tol_opt` would stop one QP later on the 3R bench pairs; 1e-5 stops one QP
+    /// earlier still, at a T* differing by ~1.6e-7 relative).
+    pub tol_kkt: f64,
     /// Maximum number of SQP iterations (QP solves, including rejected steps). Default 300.
     pub max_iter: usize,
     /// Initial trust-region radius (scaled infinity norm: q in rad, qd / qd_max, qdd / qdd_max,
@@ -162,6 +170,13 @@ pub struct OcpSettings {
     /// predicted decrease; 0 gives the classical monotone test. Default 5 (halves the QP count
     /// on the 3R bench pairs: the l1 merit rejects many good steps near feasibility).
     pub nonmonotone: usize,
+    /// The trust region grows (`tr_grow`) after a successful boundary step only if the new
+    /// iterate's largest violation is at most this factor times the old one's (at least
+    /// `tol_feas`): a step that a correction saved but that left a much larger violation is
+    /// not followed by a larger one. Default 1000 (nonorth3r bench pair N = 50: 225 -> 167 IPM
+    /// iterations, other bench pairs unchanged; 3-100 cost the PtP winner pair 17-32 IPM
+    /// iterations, 1e4 loses the gain). `inf` disables the condition.
+    pub tr_grow_viol_ratio: f64,
     /// Print one line per SQP iteration to stderr. Default false.
     pub verbose: bool,
     // --- verification ---
@@ -199,6 +214,7 @@ impl Default for OcpSettings {
             tol_feas: 1e-7,
             tol_opt: 1e-7,
             tol_step: 1e-9,
+            tol_kkt: 1e-6,
             max_iter: 300,
             tr_init: 0.05,
             tr_rate_weight: 2.0,
@@ -220,6 +236,7 @@ impl Default for OcpSettings {
             qp_hard_dynamics: true,
             qp_hard_inequalities: true,
             nonmonotone: 5,
+            tr_grow_viol_ratio: 1000.0,
             verbose: false,
             verify_substeps: 40,
             verify_tol_rel: 0.01,
@@ -283,6 +300,12 @@ impl OcpSettings {
         pos("tol_feas", self.tol_feas)?;
         pos("tol_opt", self.tol_opt)?;
         pos("tol_step", self.tol_step)?;
+        if !(self.tr_grow_viol_ratio >= 1.0) {
+            return bad("tr_grow_viol_ratio", self.tr_grow_viol_ratio, "must be >= 1");
+        }
+        if !(self.tol_kkt >= 0.0 && self.tol_kkt.is_finite()) {
+            return bad("tol_kkt", self.tol_kkt, "must be >= 0 and finite");
+        }
         if self.max_iter == 0 {
             return bad("max_iter", 0.0, "must be at least 1");
         }
