@@ -992,21 +992,8 @@ impl<'a> Problem<'a> {
         if d0 - extra >= cr.activation {
             return None;
         }
-        let mut hd = DMatrix::<f64>::zeros(n, n);
-        let d = 1e-6;
-        let mut qq = [0.0; MAX_JOINTS];
-        qq[..n].copy_from_slice(q);
-        for j in 0..n {
-            qq[j] = q[j] + d;
-            let (_, gp) = grad(&qq[..n])?;
-            qq[j] = q[j] - d;
-            let (_, gm) = grad(&qq[..n])?;
-            qq[j] = q[j];
-            for i in 0..n {
-                hd[(i, j)] = (gp[i] - gm[i]) / (2.0 * d);
-            }
-        }
-        Some((g0, (&hd + hd.transpose()) * 0.5))
+        let hd = fd_hessian(n, q, |q| grad(q).map(|(_, g)| g))?;
+        Some((g0, hd))
     }
 
     /// Subtract `w` times the curvature of `phi(q(t))` from block Hessian `hm`, where
@@ -1061,22 +1048,8 @@ impl<'a> Problem<'a> {
     /// Hessian of `det(D J)` at `q` by central differences of its analytic gradient
     /// (step 1e-6 rad), symmetrised.
     pub fn det_hessian(&self, q: &[f64]) -> DMatrix<f64> {
-        let n = self.n;
-        let mut hd = DMatrix::<f64>::zeros(n, n);
-        let d = 1e-6;
-        let mut qq = [0.0; MAX_JOINTS];
-        qq[..n].copy_from_slice(q);
-        for j in 0..n {
-            qq[j] = q[j] + d;
-            let (_, gp) = kinematics::scaled_det_gradient(self.robot, &qq[..n]);
-            qq[j] = q[j] - d;
-            let (_, gm) = kinematics::scaled_det_gradient(self.robot, &qq[..n]);
-            qq[j] = q[j];
-            for i in 0..n {
-                hd[(i, j)] = (gp[i] - gm[i]) / (2.0 * d);
-            }
-        }
-        (&hd + hd.transpose()) * 0.5
+        fd_hessian(self.n, q, |q| Some(kinematics::scaled_det_gradient(self.robot, q).1))
+            .expect("the det gradient is always defined")
     }
 
     /// Hessian values in the order of [`Problem::hess_pattern`]: every block's exact
@@ -1133,4 +1106,28 @@ pub fn project_psd(m: DMatrix<f64>) -> DMatrix<f64> {
         }
     }
     out
+}
+
+/// Hessian of a function of the `n` joints by central differences (step 1e-6 rad) of its
+/// analytic gradient `grad`, symmetrised; `None` when `grad` is undefined at a probe.
+fn fd_hessian(
+    n: usize,
+    q: &[f64],
+    mut grad: impl FnMut(&[f64]) -> Option<[f64; MAX_JOINTS]>,
+) -> Option<DMatrix<f64>> {
+    let mut hd = DMatrix::<f64>::zeros(n, n);
+    let d = 1e-6;
+    let mut qq = [0.0; MAX_JOINTS];
+    qq[..n].copy_from_slice(&q[..n]);
+    for j in 0..n {
+        qq[j] = q[j] + d;
+        let gp = grad(&qq[..n])?;
+        qq[j] = q[j] - d;
+        let gm = grad(&qq[..n])?;
+        qq[j] = q[j];
+        for i in 0..n {
+            hd[(i, j)] = (gp[i] - gm[i]) / (2.0 * d);
+        }
+    }
+    Some((&hd + hd.transpose()) * 0.5)
 }
