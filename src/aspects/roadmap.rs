@@ -777,11 +777,9 @@ impl<'a> KdTree<'a> {
 mod tests {
     use super::*;
 
-    /// No edge that survives the build crosses a 2 mm strip that link 1 of the non-orthogonal
-    /// 3R must pass whenever joint 1 crosses pi/2 (mod 2 pi): every edge whose joint-1
-    /// coordinate crosses pi/2 or -3 pi/2 is invalid (20000 samples, k = 12, seed 2).
-    #[test]
-    fn no_edge_tunnels_a_thin_strip() {
+    /// The non-orthogonal 3R with a 2 mm strip that link 1 hits whenever joint 1 crosses
+    /// pi/2 (mod 2 pi).
+    fn strip_scene() -> (Robot, Arc<CollisionModel>) {
         let r = crate::robot::bundled("nonorth3r").unwrap();
         let scene = crate::collision::Scene::parse(
             "[[obstacles]]\nname = \"strip\"\nshape = \"box\"\nhalf_extents = [0.001, 0.95, 0.1]\nxyz = [0.0, 2.05, 0.0]\n",
@@ -789,6 +787,15 @@ mod tests {
         )
         .unwrap();
         let cm = Arc::new(CollisionModel::new(&r, Some(&scene)).unwrap());
+        (r, cm)
+    }
+
+    /// No edge that survives the build crosses a 2 mm strip that link 1 of the non-orthogonal
+    /// 3R must pass whenever joint 1 crosses pi/2 (mod 2 pi): every edge whose joint-1
+    /// coordinate crosses pi/2 or -3 pi/2 is invalid (20000 samples, k = 12, seed 2).
+    #[test]
+    fn no_edge_tunnels_a_thin_strip() {
+        let (r, cm) = strip_scene();
         let s = AspectSettings {
             sampler: super::super::Sampler::Roadmap,
             roadmap_samples: 20000,
@@ -828,13 +835,7 @@ mod tests {
     /// collision-checking every edge that passed its midpoint, and some edges were skipped.
     #[test]
     fn union_pass_equals_checking_every_edge() {
-        let r = crate::robot::bundled("nonorth3r").unwrap();
-        let scene = crate::collision::Scene::parse(
-            "[[obstacles]]\nname = \"strip\"\nshape = \"box\"\nhalf_extents = [0.001, 0.95, 0.1]\nxyz = [0.0, 2.05, 0.0]\n",
-            "strip.toml",
-        )
-        .unwrap();
-        let cm = Arc::new(CollisionModel::new(&r, Some(&scene)).unwrap());
+        let (r, cm) = strip_scene();
         for domain in [Domain::Limits, Domain::Torus] {
             let s = AspectSettings {
                 sampler: super::super::Sampler::Roadmap,
