@@ -68,6 +68,44 @@ pub fn ensure_font() -> Result<(), PlotError> {
     }
 }
 
+/// A chart on `area` with numeric axes (tick labels with two decimals, no grid lines, the
+/// figures' fonts): the frame of the slice and sweep classification pictures.
+pub(crate) fn value_chart<'a, 'b>(
+    area: &'a DrawingArea<BitMapBackend<'b>, Shift>,
+    title: &str,
+    x: (&str, std::ops::Range<f64>),
+    y: (&str, std::ops::Range<f64>),
+) -> Result<
+    ChartContext<
+        'a,
+        BitMapBackend<'b>,
+        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+    >,
+    String,
+> {
+    let font = |s: u32| ("sans-serif", s).into_font();
+    let e = |e: &dyn std::fmt::Debug| format!("{e:?}");
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, font(24))
+        .margin(16)
+        .x_label_area_size(56)
+        .y_label_area_size(70)
+        .build_cartesian_2d(x.1, y.1)
+        .map_err(|x| e(&x))?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc(x.0)
+        .y_desc(y.0)
+        .label_style(font(18))
+        .axis_desc_style(font(22))
+        .x_label_formatter(&|v| format!("{v:.2}"))
+        .y_label_formatter(&|v| format!("{v:.2}"))
+        .draw()
+        .map_err(|x| e(&x))?;
+    Ok(chart)
+}
+
 /// Draw a `w x h` PNG with `draw` and write it to `path` atomically (temporary file in the same
 /// directory, then rename). Creates the parent directory.
 pub fn write_png<F>(path: &Path, w: u32, h: u32, draw: F) -> Result<(), PlotError>

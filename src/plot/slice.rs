@@ -56,24 +56,8 @@ pub fn task_slice(path: &Path, fig: &SliceFigure) -> Result<(), PlotError> {
     let (hx, hy) = ((fig.x.2 - fig.x.1) / n as f64, (fig.y.2 - fig.y.1) / n as f64);
     write_png(path, 1200, 860, |root| {
         let (left, right) = root.split_horizontally(860);
-        let mut chart = ChartBuilder::on(&left)
-            .caption(&fig.title, font(24))
-            .margin(16)
-            .x_label_area_size(56)
-            .y_label_area_size(70)
-            .build_cartesian_2d(fig.x.1..fig.x.2, fig.y.1..fig.y.2)
-            .map_err(|x| e(&x))?;
-        chart
-            .configure_mesh()
-            .disable_mesh()
-            .x_desc(fig.x.0)
-            .y_desc(fig.y.0)
-            .label_style(font(18))
-            .axis_desc_style(font(22))
-            .x_label_formatter(&|v| format!("{v:.2}"))
-            .y_label_formatter(&|v| format!("{v:.2}"))
-            .draw()
-            .map_err(|x| e(&x))?;
+        let mut chart =
+            super::value_chart(&left, &fig.title, (fig.x.0, fig.x.1..fig.x.2), (fig.y.0, fig.y.1..fig.y.2))?;
         let mut seen = std::collections::BTreeSet::new();
         chart
             .draw_series((0..n * n).map(|k| {

@@ -132,24 +132,7 @@ pub fn classification_map(
     let e = |e: &dyn std::fmt::Debug| format!("{e:?}");
     write_png(path, 1240, 860, |root| {
         let (left, right) = root.split_horizontally(860);
-        let mut chart = ChartBuilder::on(&left)
-            .caption(title, font(24))
-            .margin(16)
-            .x_label_area_size(56)
-            .y_label_area_size(70)
-            .build_cartesian_2d(xr.clone(), yr.clone())
-            .map_err(|x| e(&x))?;
-        chart
-            .configure_mesh()
-            .disable_mesh()
-            .x_desc(x)
-            .y_desc(y)
-            .label_style(font(18))
-            .axis_desc_style(font(22))
-            .x_label_formatter(&|v| format!("{v:.2}"))
-            .y_label_formatter(&|v| format!("{v:.2}"))
-            .draw()
-            .map_err(|x| e(&x))?;
+        let mut chart = super::value_chart(&left, title, (x, xr.clone()), (y, yr.clone()))?;
         chart
             .draw_series(pts.iter().map(|&(px, py, c)| {
                 Rectangle::new([(px - hx, py - hy), (px + hx, py + hy)], c.color().filled())
