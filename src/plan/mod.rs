@@ -224,7 +224,8 @@ pub fn plan_pairs_with(
     //    that are actually solved (after pruning and copy reuse).
     let conns: Vec<Option<bool>> = pairs
         .par_iter()
-        .map(|(q0, qt)| map.map(|m| m.connected(q0, qt).map(|c| c.same_component).unwrap_or(false)))
+        // A failed query is not a "no": the pair is solved from a straight line.
+        .map(|(q0, qt)| map.map(|m| m.connected(q0, qt).map(|c| c.same_component).unwrap_or(true)))
         .collect();
     let lb: Vec<f64> = pairs.iter().map(|(a, b)| duration_lower_bound(robot, a, b)).collect();
     // 2. copy classes among the pairs that will be solved
@@ -293,11 +294,22 @@ pub fn plan_pairs_with(
             *slots[index].lock().unwrap() = Some(r.map(|r| mk(r, None, true, 0)));
             return;
         }
-        // The map's path seeds the OCP; a straight line when the path query fails.
-        let path: Option<Vec<Vec<f64>>> = map.and_then(|m| match m.path(q0, qt, path_settings) {
-            Ok(p) if p.status == PathStatus::Connected => Some(p.waypoints),
-            _ => None,
-        });
+        // The map's path seeds the OCP; a straight line when the path query fails. A path
+        // search that finds the two apart (same component label, no path) makes the pair
+        // `not_connected`, unsolved.
+        let mut path: Option<Vec<Vec<f64>>> = None;
+        if let Some(m) = map {
+            match m.path(q0, qt, path_settings) {
+                Ok(p) if p.status == PathStatus::Connected => path = Some(p.waypoints),
+                Ok(p) if matches!(p.status, PathStatus::NotConnected | PathStatus::NotLocated) => {
+                    let r = ocp::solve_pair(robot, q0, qt, Connection::NotConnected, s)
+                        .map(|r| PairOutcome { connected: Some(false), ..mk(r, None, false, 0) });
+                    *slots[index].lock().unwrap() = Some(r);
+                    return;
+                }
+                _ => {}
+            }
+        }
         let path_points = path.as_ref().map(|p| p.len()).unwrap_or(0);
         let conn = match &path {
             Some(p) => Connection::Path(p),
