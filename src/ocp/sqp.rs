@@ -452,6 +452,10 @@ struct Projector {
     m: usize,
     w: Vec<f64>,
     kkt: Csc,
+    /// The factorisation of the first call; later calls only refactor it (the pattern is
+    /// fixed: rows left out get `-1` on the diagonal and zero Jacobian entries), which saves
+    /// the AMD ordering and the symbolic analysis of every further projection.
+    fact: std::cell::RefCell<Option<clarabel::qdldl::QDLDLFactorisation<f64>>>,
 }
 
 impl Projector {
@@ -470,7 +474,7 @@ impl Projector {
         let kkt = Csc::new(nv + m, nv + m, &trip);
         let w = (0..nv).map(|i| if is_h[i] { 1e10 } else { 1.0 / (scale[i] * scale[i]) }).collect();
         let entries = keep.iter().map(|&t| (t, jac_pat[t].0)).collect();
-        Projector { entries, nv, m, w, kkt }
+        Projector { entries, nv, m, w, kkt, fact: std::cell::RefCell::new(None) }
     }
 
     /// The correction for residuals `c` on rows `rows` (others ignored), Jacobian values `jac`
@@ -483,10 +487,24 @@ impl Projector {
         vals.extend(self.entries.iter().map(|&(t, r)| if rows[r] { jac[t] } else { 0.0 }));
         vals.extend(rows.iter().map(|&a| if a { -1e-10 } else { -1.0 }));
         let nz = self.kkt.values(&vals);
-        let mut signs = vec![1i8; self.nv];
-        signs.extend(std::iter::repeat_n(-1i8, self.m));
-        let opts = QDLDLSettingsBuilder::default().Dsigns(signs).build().ok()?;
-        let mut f = QDLDLFactorisation::new(&self.kkt.matrix(nz), Some(opts)).ok()?;
+        let mut cache = self.fact.borrow_mut();
+        let f = match cache.as_mut() {
+            Some(f) => {
+                let idx: Vec<usize> = (0..nz.len()).collect();
+                f.update_values(&idx, &nz);
+                if f.refactor().is_err() {
+                    *cache = None;
+                    return None;
+                }
+                f
+            }
+            None => {
+                let mut signs = vec![1i8; self.nv];
+                signs.extend(std::iter::repeat_n(-1i8, self.m));
+                let opts = QDLDLSettingsBuilder::default().Dsigns(signs).build().ok()?;
+                cache.insert(QDLDLFactorisation::new(&self.kkt.matrix(nz), Some(opts)).ok()?)
+            }
+        };
         let mut b = vec![0.0; self.nv];
         b.extend(c.iter().zip(rows).map(|(v, &a)| if a { -v } else { 0.0 }));
         f.solve(&mut b);
