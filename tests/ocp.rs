@@ -141,6 +141,26 @@ fn nonorth3r_pair_in_one_aspect_is_optimal_and_verified() {
     solves_within_aspect("nonorth3r", &[0.0, -1.0, 1.0], &[0.5, -0.8, 1.3]);
 }
 
+/// The cheaper QP linear algebra of the defaults (no iterative refinement, static
+/// regularisation 1e-10) reaches the same optimum as clarabel's own defaults (10 refinement
+/// steps, regularisation 1e-8): both optimal and verified, `T` equal to 1e-6 relative.
+#[test]
+fn unrefined_qp_solves_reach_the_refined_optimum() {
+    let r = robot::load("nonorth3r").unwrap();
+    let (q0, qt) = ([0.0, -1.0, 1.0], [0.5, -0.8, 1.3]);
+    let fast = OcpSettings { nodes: 30, ..OcpSettings::default() };
+    assert_eq!((fast.qp_refine_max_iter, fast.qp_static_reg), (0, 1e-10));
+    let refined = OcpSettings { qp_refine_max_iter: 10, qp_static_reg: 1e-8, ..fast.clone() };
+    let mut ts = Vec::new();
+    for s in [&fast, &refined] {
+        let res = ocp::solve_pair(&r, &q0, &qt, Connection::Straight, s).unwrap();
+        assert_eq!(res.status, OcpStatus::Optimal, "{res:#?}");
+        assert!(res.verification.as_ref().unwrap().passed, "{res:#?}");
+        ts.push(res.t.unwrap());
+    }
+    assert!((ts[0] - ts[1]).abs() <= 1e-6 * ts[1], "T {} (defaults) vs {} (refined)", ts[0], ts[1]);
+}
+
 #[test]
 fn the_aspect_path_seed_is_accepted() {
     // a polyline seed through a detour point: still optimal and verified

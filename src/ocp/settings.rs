@@ -152,9 +152,19 @@ pub struct OcpSettings {
     /// predicted relative merit decrease and the violation, within `[qp_tol, 1e-5]`, never
     /// increasing. Default false.
     pub qp_tol_adaptive: bool,
-    /// Maximum iterative-refinement steps of clarabel's KKT solves. Default 2 (clarabel's 10
-    /// spends a third of the QP time refining without changing the SQP iterates measurably).
+    /// Maximum iterative-refinement steps of clarabel's KKT solves in the slack-free QPs (the
+    /// elastic layouts, badly scaled by penalty weights up to `rho_max`, use at least 2 steps
+    /// and a regularisation of at least 1e-8; with 0 there, the thin-plate OCP of
+    /// tests/collision.rs ended `max_iter` instead of `infeasible`). Default 0: with
+    /// `qp_static_reg = 1e-10` the regularised factorisation is accurate enough, and the
+    /// refinement's extra solves and residual products were 25-30 % of the QP time (callgrind
+    /// instruction counts on the 3R and CRX bench pairs: 9-34 % fewer with 0 than with 2, the
+    /// same SQP iterations; see results/casadi_crosscheck/README.md).
     pub qp_refine_max_iter: u32,
+    /// Static regularisation of clarabel's KKT factorisation (its
+    /// `static_regularization_constant`). Default 1e-10 (clarabel's 1e-8 costs 3-20 % more IPM
+    /// iterations without refinement; 1e-6 is 8x slower, 1e-12 needs more iterations).
+    pub qp_static_reg: f64,
     /// Solve each QP first with the linearised dynamics as hard equalities (no elastic slacks,
     /// a KKT system about a third smaller); once such a QP fails (infeasible linearisation),
     /// the elastic QP is used for the rest of the solve. Default true.
@@ -232,7 +242,8 @@ impl Default for OcpSettings {
             qp_max_iter: 200,
             qp_tol: 1e-10,
             qp_tol_adaptive: false,
-            qp_refine_max_iter: 2,
+            qp_refine_max_iter: 0,
+            qp_static_reg: 1e-10,
             qp_hard_dynamics: true,
             qp_hard_inequalities: true,
             nonmonotone: 5,
@@ -325,6 +336,9 @@ impl OcpSettings {
             return bad("hess_damping", self.hess_damping, "must be >= 0 and finite");
         }
         pos("qp_tol", self.qp_tol)?;
+        if !(self.qp_static_reg > 0.0 && self.qp_static_reg < 1e-3) {
+            return bad("qp_static_reg", self.qp_static_reg, "must lie in (0, 1e-3)");
+        }
         if self.soc_projection_steps > 10 {
             return bad("soc_projection_steps", self.soc_projection_steps as f64, "at most 10");
         }

@@ -373,7 +373,16 @@ impl<'p, 'a> Qp<'p, 'a> {
     }
 }
 
-fn qp_settings(s: &OcpSettings) -> DefaultSettings<f64> {
+/// clarabel settings of a QP layout: the slack-free layout uses `qp_refine_max_iter` and
+/// `qp_static_reg`; the elastic layouts (reached after a slack-free QP failed: infeasible
+/// linearisations, penalty weights up to `rho_max`, badly scaled) keep two refinement steps
+/// and clarabel's regularisation 1e-8.
+fn qp_settings(s: &OcpSettings, elastic: bool) -> DefaultSettings<f64> {
+    let (refine, reg) = if elastic {
+        (s.qp_refine_max_iter.max(2), s.qp_static_reg.max(1e-8))
+    } else {
+        (s.qp_refine_max_iter, s.qp_static_reg)
+    };
     DefaultSettings {
         verbose: false,
         presolve_enable: false,
@@ -382,7 +391,8 @@ fn qp_settings(s: &OcpSettings) -> DefaultSettings<f64> {
         tol_gap_abs: s.qp_tol,
         tol_gap_rel: s.qp_tol,
         tol_feas: s.qp_tol,
-        iterative_refinement_max_iter: s.qp_refine_max_iter,
+        iterative_refinement_max_iter: refine,
+        static_regularization_constant: reg,
         ..DefaultSettings::default()
     }
 }
@@ -594,7 +604,7 @@ pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
         if need_new {
             let pm = qp.hp.matrix(pnz.to_vec());
             let am = qp.a.matrix(anz.to_vec());
-            match DefaultSolver::new(&pm, q, &am, b, &qp.cones(), qp_settings(s)) {
+            match DefaultSolver::new(&pm, q, &am, b, &qp.cones(), qp_settings(s, qp.n_slack > 0)) {
                 Ok(sv) => *solver = Some(sv),
                 Err(_) => return None,
             }
