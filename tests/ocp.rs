@@ -161,6 +161,36 @@ fn unrefined_qp_solves_reach_the_refined_optimum() {
     assert!((ts[0] - ts[1]).abs() <= 1e-6 * ts[1], "T {} (defaults) vs {} (refined)", ts[0], ts[1]);
 }
 
+/// A long 3R motion on a coarse grid (N = 10): the node-only velocity and torque bounds let the
+/// solution exceed the limits between the nodes, so without retries it is
+/// `verification_failed`; with the default retries (tightened node bounds, re-solved from the
+/// solution) it is `optimal`, no faster than the failing one, and an independent re-check at
+/// 100 samples per interval (torques recomputed by RNEA from the sampled states) stays within
+/// the verification tolerance of every limit.
+#[test]
+fn verification_retry_keeps_the_limits_between_nodes() {
+    let r = robot::load("nonorth3r").unwrap();
+    let (q0, qt) = ([0.0, -1.0, 1.0], [2.5, -2.5, 2.0]);
+    let s = OcpSettings { nodes: 10, ..OcpSettings::default() };
+    let s0 = OcpSettings { verify_retries: 0, ..s.clone() };
+    let failing = ocp::solve_pair(&r, &q0, &qt, Connection::Straight, &s0).unwrap();
+    assert_eq!(failing.status, OcpStatus::VerificationFailed, "{failing:#?}");
+    let failed = &failing.verification.as_ref().unwrap().failed;
+    assert!(failed.iter().all(|f| f == "qd" || f == "torque"), "{failed:?}");
+    let res = ocp::solve_pair(&r, &q0, &qt, Connection::Straight, &s).unwrap();
+    assert_eq!(res.status, OcpStatus::Optimal, "{res:#?}");
+    assert!(res.verify_retries >= 1 && res.verification.as_ref().unwrap().passed);
+    assert!(res.t.unwrap() >= failing.t.unwrap() - 1e-9, "{:?} < {:?}", res.t, failing.t);
+    let tol = 1.0 + s.verify_tol_rel;
+    for sm in res.trajectory.as_ref().unwrap().resample(&r, 100) {
+        let tau = cuspidal::dynamics::inverse_dynamics(&r, &sm.q, &sm.qd, &sm.qdd);
+        for (i, j) in r.joints.iter().enumerate() {
+            assert!(sm.qd[i].abs() <= j.limits.qd_max * tol, "qd[{i}] = {} at t = {}", sm.qd[i], sm.t);
+            assert!(tau[i].abs() <= j.limits.tau_max * tol, "tau[{i}] = {} at t = {}", tau[i], sm.t);
+        }
+    }
+}
+
 #[test]
 fn the_aspect_path_seed_is_accepted() {
     // a polyline seed through a detour point: still optimal and verified

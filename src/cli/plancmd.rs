@@ -507,6 +507,7 @@ fn report_plan(
                 "verification_failed": p.result.verification.as_ref().map(|v| v.failed.clone()),
                 "violated": p.result.violated.iter().map(|v| format!("{:?}", v.family)).collect::<Vec<_>>(),
                 "lower_bound": p.lower_bound, "copy_of": p.copy_of, "ipm_iterations": p.result.ipm_iterations,
+                "verify_retries": p.result.verify_retries,
                 "violated_pairs": p.result.violated.iter().flat_map(|v| v.pairs.clone()).collect::<Vec<_>>(),
                 "boundary_pairs": p.result.boundary.iter().filter_map(|b| b.pair.clone()).collect::<Vec<_>>(),
                 "collision": p.result.collision.as_ref().map(|c| json!({

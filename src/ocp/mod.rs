@@ -10,7 +10,11 @@
 //!   self-collision) at and between the verification substeps, naming the blocking pair.
 //!
 //! [`solve_pair`] runs the whole chain and reports an [`OcpStatus`]; `Err` only for misuse
-//! (wrong lengths, non-finite values, invalid settings).
+//! (wrong lengths, non-finite values, invalid settings). When the SQP ends optimal but the
+//! verification finds the position, velocity or torque limits or det J exceeded only between
+//! the nodes (where the transcription does not constrain them), the OCP is re-solved from that
+//! solution with tightened node bounds and more interior det J points
+//! ([`OcpSettings::verify_retries`], default 2) and verified again against the original limits.
 //!
 //! # Example
 //! ```no_run
@@ -173,6 +177,9 @@ pub struct OcpResult {
     /// again with every pair; `None` when nothing was pruned.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub collision_pruned: Option<usize>,
+    /// Re-solves made after a verification failure between the nodes (see
+    /// [`OcpSettings::verify_retries`]); `iterations`, `ipm_iterations` and `qp_ms` include them.
+    pub verify_retries: usize,
 }
 
 impl OcpResult {
@@ -195,6 +202,7 @@ impl OcpResult {
             qp_solver_reused: true,
             collision: None,
             collision_pruned: None,
+            verify_retries: 0,
         }
     }
 }
@@ -425,9 +433,61 @@ fn solve_built(
         r.solve_ms = t0.elapsed().as_secs_f64() * 1e3;
         return r;
     }
-    let out = sqp::solve(&p, z0, s);
-    let traj = Trajectory::from_z(&p, &out.z);
-    let ver = verify::verify(&p, &traj, s);
+    let mut out = sqp::solve(&p, z0, s);
+    let mut traj = Trajectory::from_z(&p, &out.z);
+    let mut ver = verify::verify(&p, &traj, s);
+    // failures only between the nodes: re-solve from the solution with tighter node velocity
+    // bounds and / or more interior det J points, verified against the original limits
+    let mut retries = 0;
+    let (mut qd_scale, mut tau_scale, mut q_margin, mut m_int) = (1.0, 1.0, 0.0, s.interior_points);
+    while out.status == SqpStatus::Optimal
+        && !ver.passed
+        && retries < s.verify_retries
+        && ver
+            .failed
+            .iter()
+            .all(|f| ["q", "qd", "torque"].contains(&f.as_str()) || (f == "singularity" && m_int > 0))
+    {
+        retries += 1;
+        if ver.failed.iter().any(|f| f == "torque") {
+            tau_scale *= 0.998 / (1.0 + ver.torque_rel);
+        }
+        if ver.failed.iter().any(|f| f == "qd") {
+            qd_scale *= 0.998 / (1.0 + ver.qd_rel);
+        }
+        if ver.failed.iter().any(|f| f == "q") {
+            q_margin += 1.1 * ver.q;
+        }
+        if ver.failed.iter().any(|f| f == "singularity") {
+            m_int = (2 * m_int).min(16);
+        }
+        let s2 = OcpSettings { interior_points: m_int, ..s.clone() };
+        let (mut p2, _) = build_with_collision(robot, q0, qt, path, &s2, cm);
+        p2.qd_node_scale = qd_scale;
+        p2.q_node_margin = q_margin;
+        p2.tau_node_scale = tau_scale;
+        let (lo, hi) = p2.var_bounds();
+        if lo.iter().zip(&hi).any(|(l, h)| l > h) {
+            break;
+        }
+        let z: Vec<f64> = out.z.iter().zip(lo.iter().zip(&hi)).map(|(&v, (&l, &h))| v.clamp(l, h)).collect();
+        let o2 = sqp::solve(&p2, z, &s2);
+        if o2.status != SqpStatus::Optimal {
+            // keep the verified-but-failing optimum rather than a failed re-solve
+            break;
+        }
+        out = sqp::SqpOutcome {
+            iterations: out.iterations + o2.iterations,
+            accepted: out.accepted + o2.accepted,
+            qp_ms: out.qp_ms + o2.qp_ms,
+            ipm_iterations: out.ipm_iterations + o2.ipm_iterations,
+            eval_ms: out.eval_ms + o2.eval_ms,
+            solver_reused: out.solver_reused && o2.solver_reused,
+            ..o2
+        };
+        traj = Trajectory::from_z(&p, &out.z);
+        ver = verify::verify(&p, &traj, s);
+    }
     let coll = cm.map(|m| collision::verify_collision(m, &traj.resample(robot, s.verify_substeps)));
     let coll_ok = coll.as_ref().is_none_or(|c| c.passed);
     let status = match out.status {
@@ -455,5 +515,6 @@ fn solve_built(
         qp_solver_reused: out.solver_reused,
         collision: coll,
         collision_pruned: None,
+        verify_retries: retries,
     }
 }

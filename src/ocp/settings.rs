@@ -192,6 +192,18 @@ pub struct OcpSettings {
     // --- verification ---
     /// Substeps per interval of the dense re-integration (at least 20). Default 40.
     pub verify_substeps: usize,
+    /// Re-solves after an `optimal` SQP whose verification fails only between the nodes (the
+    /// position, velocity and torque limits, which the transcription imposes at the nodes,
+    /// and / or det J, imposed at the nodes and `interior_points` per interval): each re-solve
+    /// starts from the solution, tightens the node velocity and torque bounds by the measured
+    /// relative excess (plus 0.2 %), the node position bounds by 1.1 times the measured excess
+    /// (rad), doubles the interior points (at most 16; with `interior_points = 0`, the
+    /// paper's node-only transcription, a det J failure is not retried), and is verified
+    /// against the original limits; a
+    /// re-solve that does not end optimal is dropped (the result stays
+    /// `verification_failed`). Default 2; 0 reports such a result `verification_failed` at
+    /// once.
+    pub verify_retries: usize,
     /// Relative tolerance of the verification on the q, qd, qdd, jerk and torque limits
     /// (a fraction of each limit). Node-only bounds let the exact cubic overshoot the velocity
     /// bound between nodes by about `jerk_max h^2 / 8`. Default 0.01.
@@ -250,6 +262,7 @@ impl Default for OcpSettings {
             tr_grow_viol_ratio: 1000.0,
             verbose: false,
             verify_substeps: 40,
+            verify_retries: 2,
             verify_tol_rel: 0.01,
             verify_tol_q: 1e-3,
             verify_tol_eps: 0.1,
@@ -347,6 +360,9 @@ impl OcpSettings {
         }
         if self.qp_max_iter == 0 {
             return bad("qp_max_iter", 0.0, "must be at least 1");
+        }
+        if self.verify_retries > 5 {
+            return bad("verify_retries", self.verify_retries as f64, "at most 5");
         }
         if self.verify_substeps < 20 {
             return bad("verify_substeps", self.verify_substeps as f64, "must be at least 20");

@@ -157,6 +157,17 @@ pub struct Problem<'a> {
     pub q_hi: [f64; MAX_JOINTS],
     /// Velocity limits (rad/s).
     pub qd_max: [f64; MAX_JOINTS],
+    /// Factor on the velocity bounds at the nodes (1 unless the verification retry of
+    /// [`crate::ocp`] tightened it so that the quadratic velocity between nodes stays inside
+    /// `qd_max`); everything else (scales, collision motion bounds, verification) uses
+    /// `qd_max`.
+    pub qd_node_scale: f64,
+    /// Margin (rad) by which the joint position bounds at the interior nodes are tightened
+    /// (0 unless the verification retry set it against the cubic's overshoot between nodes).
+    pub q_node_margin: f64,
+    /// Factor on the torque bounds at the nodes (1 unless the verification retry tightened
+    /// it against the torque's excursion between nodes).
+    pub tau_node_scale: f64,
     /// Acceleration limits (rad/s^2).
     pub qdd_max: [f64; MAX_JOINTS],
     /// Jerk limits (rad/s^3).
@@ -217,6 +228,9 @@ impl<'a> Problem<'a> {
             q_lo: [0.0; MAX_JOINTS],
             q_hi: [0.0; MAX_JOINTS],
             qd_max: [0.0; MAX_JOINTS],
+            qd_node_scale: 1.0,
+            q_node_margin: 0.0,
+            tau_node_scale: 1.0,
             qdd_max: [0.0; MAX_JOINTS],
             jerk_max: [0.0; MAX_JOINTS],
             tau_max: [0.0; MAX_JOINTS],
@@ -442,10 +456,10 @@ impl<'a> Problem<'a> {
         for k in 1..self.nint {
             let b = self.ix(k).unwrap();
             for i in 0..n {
-                lo[b + i] = self.q_lo[i];
-                hi[b + i] = self.q_hi[i];
-                lo[b + n + i] = -self.qd_max[i];
-                hi[b + n + i] = self.qd_max[i];
+                lo[b + i] = self.q_lo[i] + self.q_node_margin;
+                hi[b + i] = self.q_hi[i] - self.q_node_margin;
+                lo[b + n + i] = -self.qd_max[i] * self.qd_node_scale;
+                hi[b + n + i] = self.qd_max[i] * self.qd_node_scale;
                 lo[b + 2 * n + i] = -self.qdd_max[i];
                 hi[b + 2 * n + i] = self.qdd_max[i];
             }
@@ -716,8 +730,9 @@ impl<'a> Problem<'a> {
             for i in 0..n {
                 let r = r0 + 2 * ((k - 1) * n + i);
                 let s = 1.0 / self.tau_max[i];
-                c[r] = s * (self.tau_max[i] - tau[i]);
-                c[r + 1] = s * (self.tau_max[i] + tau[i]);
+                let lim = self.tau_max[i] * self.tau_node_scale;
+                c[r] = s * (lim - tau[i]);
+                c[r + 1] = s * (lim + tau[i]);
                 for (blk, m) in [&dq, &dqd, &dqdd].iter().enumerate() {
                     for j in 0..n {
                         push(r, b + blk * n + j, -s * m[(i, j)]);

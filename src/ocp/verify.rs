@@ -122,12 +122,18 @@ pub struct Verification {
     pub q: f64,
     /// Velocity limits (rad/s).
     pub qd: f64,
+    /// The largest velocity excess relative to its limit, `max(|qd_i| / qd_max_i) - 1`
+    /// clipped at 0 (dimensionless).
+    pub qd_rel: f64,
     /// Acceleration limits (rad/s^2).
     pub qdd: f64,
     /// Jerk limits (rad/s^3).
     pub jerk: f64,
     /// Torque limits (N m).
     pub torque: f64,
+    /// The largest torque excess relative to its limit, `max(|tau_i| / tau_max_i) - 1`
+    /// clipped at 0 (dimensionless).
+    pub torque_rel: f64,
     /// `max(0, eps - s det(D J))` over the samples.
     pub singularity: f64,
     /// Terminal state error of the re-integration (max over components).
@@ -152,9 +158,11 @@ pub fn verify(p: &Problem, traj: &Trajectory, s: &OcpSettings) -> Verification {
         passed: true,
         q: 0.0,
         qd: 0.0,
+        qd_rel: 0.0,
         qdd: 0.0,
         jerk: 0.0,
         torque: 0.0,
+        torque_rel: 0.0,
         singularity: 0.0,
         terminal: 0.0,
         min_mu: f64::INFINITY,
@@ -197,6 +205,8 @@ pub fn verify(p: &Problem, traj: &Trajectory, s: &OcpSettings) -> Verification {
         term = term.max((last.q[i] - p.qt[i]).abs()).max(last.qd[i].abs()).max(last.qdd[i].abs());
     }
     v.terminal = term;
+    v.qd_rel = rqd;
+    v.torque_rel = rt;
     let tol = s.verify_tol_rel;
     let sing_bad = !v.sign_kept || v.min_signed_det < (1.0 - s.verify_tol_eps) * p.eps;
     let mut fail = |name: &str, bad: bool| {
