@@ -191,6 +191,31 @@ fn verification_retry_keeps_the_limits_between_nodes() {
     }
 }
 
+/// The det J branch of the retry: with one interior point per interval and a strict
+/// verification (`verify_tol_eps = 0.05`), the tunnelling pair dips to `mu ~ 0.914 eps` between
+/// the nodes (`verification_failed` without retries); the retry doubles the interior points and
+/// the result is `optimal`, with `s det(D J) >= 0.95 eps` recomputed independently from the
+/// configurations at 100 samples per interval.
+#[test]
+fn verification_retry_adds_interior_det_points() {
+    let r = robot::load("nonorth3r").unwrap();
+    let q0 = [-1.6481516167031254, -0.5827533630252137, 2.936185875684651];
+    let qt = [-0.8898017823062614, -1.1202950045530264, 2.072198176262118];
+    let s = OcpSettings { interior_points: 1, verify_tol_eps: 0.05, ..OcpSettings::default() };
+    let s0 = OcpSettings { verify_retries: 0, ..s.clone() };
+    let failing = ocp::solve_pair(&r, &q0, &qt, Connection::Straight, &s0).unwrap();
+    assert_eq!(failing.status, OcpStatus::VerificationFailed, "{failing:#?}");
+    assert_eq!(failing.verification.as_ref().unwrap().failed, vec!["singularity".to_string()]);
+    let res = ocp::solve_pair(&r, &q0, &qt, Connection::Straight, &s).unwrap();
+    assert_eq!(res.status, OcpStatus::Optimal, "{res:#?}");
+    assert!(res.verify_retries >= 1);
+    let sign = cuspidal::kinematics::scaled_det(&r, &q0).signum();
+    for sm in res.trajectory.as_ref().unwrap().resample(&r, 100) {
+        let d = sign * cuspidal::kinematics::scaled_det(&r, &sm.q);
+        assert!(d >= 0.95 * s.eps, "s det = {d} at t = {}", sm.t);
+    }
+}
+
 #[test]
 fn the_aspect_path_seed_is_accepted() {
     // a polyline seed through a detour point: still optimal and verified
