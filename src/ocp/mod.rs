@@ -436,8 +436,9 @@ fn solve_built(
     let mut out = sqp::solve(&p, z0, s);
     let mut traj = Trajectory::from_z(&p, &out.z);
     let mut ver = verify::verify(&p, &traj, s);
-    // failures only between the nodes: re-solve from the solution with tighter node velocity
-    // bounds and / or more interior det J points, verified against the original limits
+    // failures only between the nodes: re-solve from the solution with tighter node position,
+    // velocity and torque bounds and / or more interior det J points, verified against the
+    // original limits
     let mut retries = 0;
     let (mut qd_scale, mut tau_scale, mut q_margin, mut m_int) = (1.0, 1.0, 0.0, s.interior_points);
     while out.status == SqpStatus::Optimal
@@ -449,16 +450,17 @@ fn solve_built(
             .all(|f| ["q", "qd", "torque"].contains(&f.as_str()) || (f == "singularity" && m_int > 0))
     {
         retries += 1;
-        if ver.failed.iter().any(|f| f == "torque") {
+        let failed = |name: &str| ver.failed.iter().any(|f| f == name);
+        if failed("torque") {
             tau_scale *= 0.998 / (1.0 + ver.torque_rel);
         }
-        if ver.failed.iter().any(|f| f == "qd") {
+        if failed("qd") {
             qd_scale *= 0.998 / (1.0 + ver.qd_rel);
         }
-        if ver.failed.iter().any(|f| f == "q") {
+        if failed("q") {
             q_margin += 1.1 * ver.q;
         }
-        if ver.failed.iter().any(|f| f == "singularity") {
+        if failed("singularity") {
             m_int = (2 * m_int).min(16);
         }
         let s2 = OcpSettings { interior_points: m_int, ..s.clone() };
@@ -470,7 +472,8 @@ fn solve_built(
         if lo.iter().zip(&hi).any(|(l, h)| l > h) {
             break;
         }
-        let z: Vec<f64> = out.z.iter().zip(lo.iter().zip(&hi)).map(|(&v, (&l, &h))| v.clamp(l, h)).collect();
+        let mut z = out.z.clone();
+        sqp::clip(&mut z, &lo, &hi);
         let o2 = sqp::solve(&p2, z, &s2);
         if o2.status != SqpStatus::Optimal {
             // keep the verified-but-failing optimum rather than a failed re-solve

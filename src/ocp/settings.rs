@@ -199,10 +199,9 @@ pub struct OcpSettings {
     /// relative excess (plus 0.2 %), the node position bounds by 1.1 times the measured excess
     /// (rad), doubles the interior points (at most 16; with `interior_points = 0`, the
     /// paper's node-only transcription, a det J failure is not retried), and is verified
-    /// against the original limits; a
-    /// re-solve that does not end optimal is dropped (the result stays
-    /// `verification_failed`). Default 2; 0 reports such a result `verification_failed` at
-    /// once.
+    /// against the original limits; a re-solve that does not end optimal is dropped (the
+    /// result stays `verification_failed`). Default 2; 0 reports such a result
+    /// `verification_failed` at once.
     pub verify_retries: usize,
     /// Relative tolerance of the verification on the q, qd, qdd, jerk and torque limits
     /// (a fraction of each limit). Node-only bounds let the exact cubic overshoot the velocity

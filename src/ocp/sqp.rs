@@ -907,7 +907,8 @@ pub fn solve(p: &Problem, z0: Vec<f64>, s: &OcpSettings) -> SqpOutcome {
     }
 }
 
-fn clip(z: &mut [f64], lo: &[f64], hi: &[f64]) {
+/// Clamp `z` into `[lo, hi]` component-wise.
+pub(crate) fn clip(z: &mut [f64], lo: &[f64], hi: &[f64]) {
     for i in 0..z.len() {
         z[i] = z[i].clamp(lo[i], hi[i]);
     }
