@@ -8,6 +8,7 @@
 //! time-optimal OCP -> verified result`. Modules are layered; each depends only on those before
 //! it in this list:
 //!
+//! - [`files`]: the one input-file error type and the one atomic writer
 //! - [`math`]: frames, rotations, angle wrapping, finite differences
 //! - [`robot`]: the immutable robot model and its TOML / URDF loaders, bundled robots
 //! - [`kinematics`]: FK, geometric Jacobian, `det J`, manipulability, `grad det J`
@@ -21,6 +22,7 @@ pub mod aspects;
 pub mod collision;
 pub mod dynamics;
 pub mod experiment;
+pub mod files;
 pub mod ik;
 pub mod kinematics;
 pub mod math;

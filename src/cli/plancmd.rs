@@ -329,16 +329,9 @@ fn print_human(r: &OcpResult) {
     }
 }
 
-/// Write `text` to `path` atomically (temporary name, then rename).
+/// Write `bytes` to `path` atomically (temporary name, then rename).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let tmp = path.with_extension(format!(
-        "{}.tmp{}",
-        path.extension().and_then(|e| e.to_str()).unwrap_or(""),
-        std::process::id()
-    ));
-    std::fs::write(&tmp, bytes).with_context(|| format!("cannot write `{}`", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("cannot rename to `{}`", path.display()))?;
-    Ok(())
+    Ok(cuspidal::files::write_atomic(path, bytes)?)
 }
 
 /// summary.json, trajectory.csv (nodes and fine grid) and the jerk / torque plot.

@@ -13,7 +13,7 @@
 use anyhow::{Context, Result};
 use clap::{Args, Parser};
 use cuspidal::experiment::config::ExperimentConfig;
-use cuspidal::experiment::io::{write_atomic, write_json_atomic};
+use cuspidal::files::{write_atomic, write_json_atomic};
 use std::path::PathBuf;
 use std::process::ExitCode;
 

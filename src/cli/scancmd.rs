@@ -5,7 +5,7 @@ use super::plancmd::{exit_for, load_settings, write_outputs, OcpOpts};
 use anyhow::{Context, Result};
 use clap::Args;
 use cuspidal::aspects::Domain;
-use cuspidal::experiment::io::write_json_atomic;
+use cuspidal::files::write_json_atomic;
 use cuspidal::ocp::{OcpResult, OcpSettings};
 use cuspidal::robot::Robot;
 use cuspidal::scan::family::Family;

@@ -87,7 +87,7 @@ impl Scene {
     /// Parse and validate TOML text; `file` names the source in messages.
     pub fn parse(text: &str, file: &str) -> Result<Scene, RobotError> {
         let raw: SceneFile = toml::from_str(text)
-            .map_err(|e| RobotError::Parse { file: file.to_string(), message: e.to_string() })?;
+            .map_err(|e| RobotError::from(crate::files::FileError::parse(file, e.to_string())))?;
         let mut scene = Scene {
             name: raw.name.clone().unwrap_or_else(|| {
                 std::path::Path::new(file)
@@ -148,8 +148,7 @@ impl Scene {
     /// Load a scene file.
     pub fn load(path: &std::path::Path) -> Result<Scene, RobotError> {
         let file = path.display().to_string();
-        let text =
-            std::fs::read_to_string(path).map_err(|source| RobotError::Io { file: file.clone(), source })?;
+        let text = crate::files::read_to_string(path)?;
         Scene::parse(&text, &file)
     }
 }

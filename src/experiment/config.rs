@@ -23,32 +23,10 @@ use thiserror::Error;
 #[derive(Debug, Error)]
 #[non_exhaustive]
 pub enum ExperimentError {
-    /// Unreadable file.
-    #[error("{file}: cannot read: {source}")]
-    Io {
-        /// File.
-        file: String,
-        /// Cause.
-        source: std::io::Error,
-    },
-    /// Not valid TOML or not the schema (missing or unknown keys).
-    #[error("{file}: {message}")]
-    Parse {
-        /// File.
-        file: String,
-        /// Parser message naming the key.
-        message: String,
-    },
-    /// An invalid value.
-    #[error("{file}: field `{field}`: {reason}")]
-    Invalid {
-        /// File.
-        file: String,
-        /// Field, e.g. `jobs[3].command`.
-        field: String,
-        /// Reason.
-        reason: String,
-    },
+    /// Unreadable file, not the schema, or an invalid value (naming the field, e.g.
+    /// `jobs[3].command`).
+    #[error(transparent)]
+    File(#[from] crate::files::FileError),
 }
 
 /// One job.
@@ -90,17 +68,17 @@ impl ExperimentConfig {
     /// Read and validate an experiment file.
     pub fn load(path: &std::path::Path) -> Result<ExperimentConfig, ExperimentError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| ExperimentError::Io { file: file.clone(), source })?;
+        let text = crate::files::read_to_string(path)?;
         Self::parse(&text, &file)
     }
 
     /// Parse and validate experiment TOML text.
     pub fn parse(text: &str, file: &str) -> Result<ExperimentConfig, ExperimentError> {
-        let c: ExperimentConfig = toml::from_str(text)
-            .map_err(|e| ExperimentError::Parse { file: file.into(), message: e.to_string() })?;
-        let invalid =
-            |field: String, reason: String| ExperimentError::Invalid { file: file.into(), field, reason };
+        let c: ExperimentConfig =
+            toml::from_str(text).map_err(|e| crate::files::FileError::parse(file, e.to_string()))?;
+        let invalid = |field: String, reason: String| {
+            ExperimentError::from(crate::files::FileError::invalid(file, field, reason))
+        };
         if !valid_name(&c.name) {
             return Err(invalid("name".into(), format!("`{}`: use letters, digits, _ - . only", c.name)));
         }

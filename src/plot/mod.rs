@@ -41,13 +41,8 @@ pub enum PlotError {
         msg: String,
     },
     /// Writing or renaming failed.
-    #[error("writing `{file}`: {source}")]
-    Io {
-        /// Target file.
-        file: String,
-        /// The I/O error.
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    File(#[from] crate::files::FileError),
     /// The figure's input is unusable.
     #[error("bad figure input: {0}")]
     Input(String),
@@ -114,29 +109,16 @@ where
 {
     ensure_font()?;
     let file = path.display().to_string();
-    let io = |source| PlotError::Io { file: file.clone(), source };
-    if let Some(dir) = path.parent() {
-        if !dir.as_os_str().is_empty() {
-            std::fs::create_dir_all(dir).map_err(io)?;
-        }
-    }
-    let name = path.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "figure".into());
-    // The extension must stay `.png`: the encoder picks the format from it.
-    let tmp = path.with_file_name(format!(".{name}.tmp-{}.png", std::process::id()));
-    let result = (|| {
-        let root = BitMapBackend::new(&tmp, (w, h)).into_drawing_area();
+    // The temporary keeps the `.png` extension: the encoder picks the format from it.
+    crate::files::write_atomic_with(path, |tmp| {
+        let root = BitMapBackend::new(tmp, (w, h)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| format!("{e:?}"))?;
         draw(&root)?;
-        root.present().map_err(|e| format!("{e:?}"))?;
-        Ok::<(), String>(())
-    })();
-    if let Err(msg) = result {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(PlotError::Draw { file, msg });
-    }
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        io(e)
+        root.present().map_err(|e| format!("{e:?}"))
+    })
+    .map_err(|e| match e {
+        Ok(fe) => PlotError::File(fe),
+        Err(msg) => PlotError::Draw { file, msg },
     })
 }
 

@@ -168,7 +168,8 @@ pub fn check_inertia(i: &Matrix3<f64>) -> Result<(), String> {
 impl RobotFile {
     /// Parse TOML text; `file` names the source in messages.
     pub fn parse(text: &str, file: &str) -> Result<RobotFile, RobotError> {
-        toml::from_str(text).map_err(|e| RobotError::Parse { file: file.to_string(), message: e.to_string() })
+        toml::from_str(text)
+            .map_err(|e| RobotError::from(crate::files::FileError::parse(file, e.to_string())))
     }
 
     /// Validate and convert to the canonical model.
@@ -418,7 +419,6 @@ pub fn dh_link(r: &DhRow) -> Frame {
 /// Load a robot TOML file from disk.
 pub fn load_toml(path: &std::path::Path) -> Result<Robot, RobotError> {
     let file = path.display().to_string();
-    let text =
-        std::fs::read_to_string(path).map_err(|source| RobotError::Io { file: file.clone(), source })?;
+    let text = crate::files::read_to_string(path)?;
     RobotFile::parse(&text, &file)?.build(&file)
 }

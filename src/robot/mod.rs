@@ -53,10 +53,10 @@ pub fn load(name_or_path: &str) -> Result<Robot, RobotError> {
             file::load_toml(p)
         }
     } else if name_or_path.ends_with(".toml") || name_or_path.ends_with(".urdf") {
-        Err(RobotError::Io {
+        Err(RobotError::from(crate::files::FileError::Read {
             file: name_or_path.to_string(),
-            source: std::io::Error::new(std::io::ErrorKind::NotFound, "no such file"),
-        })
+            cause: std::io::Error::new(std::io::ErrorKind::NotFound, "no such file"),
+        }))
     } else {
         bundled(name_or_path)
     }

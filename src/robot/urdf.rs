@@ -70,9 +70,11 @@ fn collision_of(l: roxmltree::Node, lname: &str, file: &str) -> Result<Vec<(Fram
         let Some(g) = c.children().find(|c| c.has_tag_name("geometry")) else { continue };
         let Some(e) = g.children().find(|c| c.is_element()) else { continue };
         let attr = |key: &str, n: usize| -> Result<Vec<f64>, RobotError> {
-            let s = e.attribute(key).ok_or_else(|| RobotError::Parse {
-                file: file.to_string(),
-                message: format!("{what}: <{}> has no `{key}`", e.tag_name().name()),
+            let s = e.attribute(key).ok_or_else(|| {
+                RobotError::from(crate::files::FileError::parse(
+                    file,
+                    format!("{what}: <{}> has no `{key}`", e.tag_name().name()),
+                ))
             })?;
             let v = parse_floats(s, file, &format!("{what} {key}"), n)?;
             if v.iter().any(|&x| !(x > 0.0)) {
@@ -114,10 +116,10 @@ fn parse_floats(s: &str, file: &str, what: &str, n: usize) -> Result<Vec<f64>, R
     let v: Result<Vec<f64>, _> = s.split_whitespace().map(str::parse::<f64>).collect();
     match v {
         Ok(v) if v.len() == n && v.iter().all(|x| x.is_finite()) => Ok(v),
-        _ => Err(RobotError::Parse {
-            file: file.to_string(),
-            message: format!("{what}: expected {n} finite numbers, got `{s}`"),
-        }),
+        _ => Err(RobotError::from(crate::files::FileError::parse(
+            file,
+            format!("{what}: expected {n} finite numbers, got `{s}`"),
+        ))),
     }
 }
 
@@ -150,7 +152,7 @@ fn z_to(a: &Vector3<f64>) -> Matrix3<f64> {
 
 /// Parse URDF text; `file` names the source in messages.
 pub fn parse_urdf(text: &str, file: &str, opts: &UrdfOptions) -> Result<Robot, RobotError> {
-    let perr = |m: String| RobotError::Parse { file: file.to_string(), message: m };
+    let perr = |m: String| RobotError::from(crate::files::FileError::parse(file, m));
     let doc = roxmltree::Document::parse(text).map_err(|e| perr(format!("not valid XML: {e}")))?;
     let root = doc.root_element();
     if !root.has_tag_name("robot") {
@@ -410,7 +412,6 @@ pub fn parse_urdf(text: &str, file: &str, opts: &UrdfOptions) -> Result<Robot, R
 /// Load a URDF file from disk.
 pub fn load_urdf(path: &std::path::Path, opts: &UrdfOptions) -> Result<Robot, RobotError> {
     let file = path.display().to_string();
-    let text =
-        std::fs::read_to_string(path).map_err(|source| RobotError::Io { file: file.clone(), source })?;
+    let text = crate::files::read_to_string(path)?;
     parse_urdf(&text, &file, opts)
 }

@@ -33,32 +33,9 @@ use thiserror::Error;
 #[derive(Debug, Error)]
 #[non_exhaustive]
 pub enum FamilyError {
-    /// Unreadable file.
-    #[error("{file}: cannot read: {cause}")]
-    Io {
-        /// File.
-        file: String,
-        /// Cause (named `cause`, not `source`: the message holds it, `{:#}` would repeat it).
-        cause: std::io::Error,
-    },
-    /// Not valid TOML or not the schema.
-    #[error("{file}: {message}")]
-    Parse {
-        /// File.
-        file: String,
-        /// Parser message naming the key.
-        message: String,
-    },
-    /// Invalid value.
-    #[error("{file}: field `{field}`: {reason}")]
-    Invalid {
-        /// File.
-        file: String,
-        /// Field.
-        field: String,
-        /// Reason.
-        reason: String,
-    },
+    /// Unreadable file, not the schema, or an invalid value (naming the field).
+    #[error(transparent)]
+    File(#[from] crate::files::FileError),
     /// The base robot failed to load.
     #[error("{file}: base robot: {cause}")]
     Base {
@@ -131,20 +108,17 @@ impl Family {
     /// Read a family file.
     pub fn load(path: &std::path::Path) -> Result<Family, FamilyError> {
         let file = path.display().to_string();
-        let text =
-            std::fs::read_to_string(path).map_err(|cause| FamilyError::Io { file: file.clone(), cause })?;
+        let text = crate::files::read_to_string(path)?;
         let dir = path.parent().unwrap_or(std::path::Path::new("."));
         Family::parse(&text, &file, dir)
     }
 
     /// Parse family TOML text; relative base paths resolve against `dir`.
     pub fn parse(text: &str, file: &str, dir: &std::path::Path) -> Result<Family, FamilyError> {
-        let ff: FamilyFile = toml::from_str(text)
-            .map_err(|e| FamilyError::Parse { file: file.into(), message: e.to_string() })?;
-        let invalid = |field: &str, reason: String| FamilyError::Invalid {
-            file: file.into(),
-            field: field.into(),
-            reason,
+        let ff: FamilyFile =
+            toml::from_str(text).map_err(|e| crate::files::FileError::parse(file, e.to_string()))?;
+        let invalid = |field: &str, reason: String| {
+            FamilyError::from(crate::files::FileError::invalid(file, field, reason))
         };
         // The base as a raw robot file.
         let (base_text, base_name) = if let Some((_, t)) = robot::BUNDLED.iter().find(|(n, _)| *n == ff.base)

@@ -31,6 +31,9 @@ pub enum SweepError {
         /// Cause (named `cause`, not `source`: the message holds it, `{:#}` would repeat it).
         cause: std::io::Error,
     },
+    /// Writing the output file failed.
+    #[error(transparent)]
+    File(#[from] crate::files::FileError),
     /// An existing or input CSV does not match this sweep.
     #[error("{file}: {reason}")]
     Mismatch {
@@ -228,9 +231,7 @@ where
                     keep.push('\n');
                 }
             }
-            let tmp = out.with_extension("csv.tmp");
-            std::fs::write(&tmp, keep).map_err(io(&tmp))?;
-            std::fs::rename(&tmp, out).map_err(io(out))?;
+            crate::files::write_atomic(out, keep.as_bytes())?;
         }
     }
     if !(resume && out.exists()) {
@@ -398,9 +399,7 @@ pub fn merge(inputs: &[&Path], out: &Path) -> Result<SweepTable, SweepError> {
         text.push_str(&v.join(","));
         text.push('\n');
     }
-    let tmp = out.with_extension("csv.tmp");
-    std::fs::write(&tmp, text).map_err(io(&tmp))?;
-    std::fs::rename(&tmp, out).map_err(io(out))?;
+    crate::files::write_atomic(out, text.as_bytes())?;
     Ok(m)
 }
 
