@@ -11,11 +11,11 @@ mod runcmd;
 mod scancmd;
 
 use anyhow::Result;
-use clap::{Parser, Subcommand};
+use clap::Subcommand;
 use std::process::ExitCode;
 
 /// Time-optimal motion planning and assembly-mode change for cuspidal robots.
-#[derive(Parser, Debug)]
+#[derive(clap::Parser, Debug)]
 #[command(name = "cuspidal", version, about, long_about = None)]
 pub struct Cli {
     #[command(subcommand)]
@@ -56,9 +56,31 @@ enum Command {
     Run(runcmd::RunArgs),
 }
 
+/// The command-line definition with negative numbers accepted as option values everywhere
+/// (`--eps -1` is then a value that validation refuses by name, not "unexpected argument").
+fn command() -> clap::Command {
+    fn negative_numbers(c: clap::Command) -> clap::Command {
+        c.allow_negative_numbers(true).mut_subcommands(negative_numbers)
+    }
+    negative_numbers(<Cli as clap::CommandFactory>::command())
+}
+
+/// Parse an argument list (program name first) as the CLI does.
+pub fn parse_from<I, T>(argv: I) -> Result<Cli, clap::Error>
+where
+    I: IntoIterator<Item = T>,
+    T: Into<std::ffi::OsString> + Clone,
+{
+    let m = command().try_get_matches_from(argv)?;
+    <Cli as clap::FromArgMatches>::from_arg_matches(&m)
+}
+
 /// Parse the command line and run the command.
 pub fn run() -> Result<ExitCode> {
-    let cli = Cli::parse();
+    let cli = match parse_from(std::env::args_os()) {
+        Ok(c) => c,
+        Err(e) => e.exit(),
+    };
     match cli.command {
         Command::Robot { cmd } => robotcmd::robot(cmd),
         Command::Fk(a) => robotcmd::fk(a),

@@ -5,7 +5,6 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 use cuspidal::aspects;
 use cuspidal::ik::Target;
-use cuspidal::math::Frame;
 use cuspidal::ocp::{self, Connection, OcpResult, OcpSettings, OcpStatus};
 use cuspidal::plan;
 use cuspidal::plot::trajectory::{jerk_torque, JerkTorqueFigure};
@@ -211,8 +210,8 @@ pub fn result_json(r: &OcpResult) -> serde_json::Value {
 
 fn pair(a: PairArgs) -> Result<ExitCode> {
     let robot = load_robot(&a.robot)?;
-    let q0 = parse_cfg(&robot, &a.q0, "--q0", a.deg)?;
-    let qt = parse_cfg(&robot, &a.qt, "--qT", a.deg)?;
+    let q0 = parse_q_flag(&robot, &a.q0, "--q0", a.deg)?;
+    let qt = parse_q_flag(&robot, &a.qt, "--qT", a.deg)?;
     let s = load_settings(&a.opts)?;
     let cm = load_collision(&robot, a.scene.as_deref())?;
     let r = ocp::solve_pair_with_collision(&robot, &q0, &qt, Connection::Straight, &s, cm.as_deref())?;
@@ -258,14 +257,6 @@ fn pair(a: PairArgs) -> Result<ExitCode> {
         return Ok(ExitCode::from(1));
     }
     Ok(exit_for(r.status))
-}
-
-fn parse_cfg(robot: &Robot, s: &str, what: &str, deg: bool) -> Result<Vec<f64>> {
-    let q = parse_list(s, what, deg)?;
-    if q.len() != robot.dof() {
-        bail!("{what}: robot `{}` has {} joints, got {} values", robot.name, robot.dof(), q.len());
-    }
-    Ok(q)
 }
 
 /// Exit code: 0 for optimal, 1 for any other status (a job that did not succeed).
@@ -392,20 +383,11 @@ fn parse_pose(
     deg: bool,
 ) -> Result<Target> {
     if let Some(qs) = q {
-        let q = parse_cfg(robot, qs, what, deg)?;
+        let q = parse_q_flag(robot, qs, &format!("--{what}-q"), deg)?;
         return Ok(Target::from_q(robot, &q));
     }
-    let Some(p) = pose else { bail!("{what}: give a pose or a configuration (--{what}-q)") };
-    let v = parse_list(p, what, false)?;
-    match (robot.task, v.len()) {
-        (Task::Position, 3) => Ok(Target::Position(nalgebra::Vector3::new(v[0], v[1], v[2]))),
-        (Task::Pose, 6) => {
-            let a = |x: f64| if deg { x.to_radians() } else { x };
-            Ok(Target::Pose(Frame::from_xyz_rpy([v[0], v[1], v[2]], [a(v[3]), a(v[4]), a(v[5])])))
-        }
-        (Task::Position, n) => bail!("--{what}: a position robot needs x,y,z (3 values), got {n}"),
-        (Task::Pose, n) => bail!("--{what}: a pose robot needs x,y,z,roll,pitch,yaw (6 values), got {n}"),
-    }
+    let Some(p) = pose else { bail!("--{what}: give a pose or a configuration (--{what}-q)") };
+    parse_task_target(robot, p, &format!("--{what}"), deg)
 }
 
 /// The aspect map (and the collision model of `--scene`, which every OCP of the plan then
@@ -465,7 +447,7 @@ fn ptp_cmd(a: PtpArgs) -> Result<ExitCode> {
 
 fn amc_cmd(a: AmcArgs) -> Result<ExitCode> {
     let robot = load_robot(&a.robot)?;
-    let q0 = parse_cfg(&robot, &a.q0, "--q0", a.deg)?;
+    let q0 = parse_q_flag(&robot, &a.q0, "--q0", a.deg)?;
     let s = load_settings(&a.opts)?;
     let (map, cm) = build_map(&robot, &a.map, s.eps)?;
     let opts = plan::PlanOptions { collision: cm, ..a.map.plan_options() };

@@ -60,8 +60,15 @@ pub struct ExperimentConfig {
     pub jobs: Vec<Job>,
 }
 
+/// Names a job cannot take: the files `run` writes (or keeps) at the top of `results/<name>/`.
+/// Compared case-insensitively (a case-insensitive file system would mix them up).
+pub const RESERVED_JOB_NAMES: [&str; 3] = ["README.md", "summary.json", "timings.json"];
+
 fn valid_name(s: &str) -> bool {
-    !s.is_empty() && s.chars().all(|c| c.is_ascii_alphanumeric() || "_-.".contains(c)) && !s.starts_with('.')
+    !s.is_empty()
+        && s.len() <= 128
+        && s.chars().all(|c| c.is_ascii_alphanumeric() || "_-.".contains(c))
+        && !s.starts_with('.')
 }
 
 impl ExperimentConfig {
@@ -93,6 +100,16 @@ impl ExperimentConfig {
                     format!("`{}`: use letters, digits, _ - . only", j.name),
                 ));
             }
+            if RESERVED_JOB_NAMES.iter().any(|r| r.eq_ignore_ascii_case(&j.name)) {
+                return Err(invalid(
+                    format!("jobs[{k}].name"),
+                    format!(
+                        "`{}` is reserved (results/<name>/ holds {})",
+                        j.name,
+                        RESERVED_JOB_NAMES.join(", ")
+                    ),
+                ));
+            }
             if !seen.insert(j.name.clone()) {
                 return Err(invalid(format!("jobs[{k}].name"), format!("`{}` is used twice", j.name)));
             }
@@ -110,18 +127,66 @@ impl ExperimentConfig {
         Ok(c)
     }
 
-    /// The argument list of a job with `{out}` set to `out` and the `[vars]` substituted.
-    pub fn expand(&self, job: &Job, out: &str) -> Result<Vec<String>, String> {
-        let mut s = job.command.replace("{out}", out);
+    /// The argument list of job `job` when the jobs' directories are under `root`: `{out}` is
+    /// `root/<job name>`, `{job:NAME}` is `root/NAME` (an earlier job's directory, to read its
+    /// outputs), and every `{key}` of `[vars]` is substituted. Words are split at white space.
+    pub fn expand(&self, job: &Job, root: &str) -> Result<Vec<String>, String> {
+        let dir = |name: &str| format!("{}/{name}", root.trim_end_matches('/'));
+        let mut s = job.command.replace("{out}", &dir(&job.name));
         for (k, v) in &self.vars {
             s = s.replace(&format!("{{{k}}}"), v);
         }
-        if let Some(i) = s.find('{') {
-            let rest = &s[i..];
-            let end = rest.find('}').map(|e| &rest[..=e]).unwrap_or(rest);
-            return Err(format!("unknown placeholder `{end}` (define it under [vars])"));
+        let mut out = String::with_capacity(s.len());
+        let mut rest = s.as_str();
+        while let Some(i) = rest.find('{') {
+            out.push_str(&rest[..i]);
+            let tail = &rest[i..];
+            let Some(end) = tail.find('}') else {
+                return Err(format!("unclosed placeholder `{tail}`"));
+            };
+            let ph = &tail[1..end];
+            match ph.strip_prefix("job:") {
+                Some(name) => {
+                    let pos = self.jobs.iter().position(|j| j.name == name);
+                    let me = self.jobs.iter().position(|j| std::ptr::eq(j, job) || j.name == job.name);
+                    match (pos, me) {
+                        (Some(p), Some(m)) if p < m => out.push_str(&dir(name)),
+                        (Some(_), _) => {
+                            return Err(format!(
+                                "`{{job:{name}}}`: job `{name}` does not run before this one"
+                            ))
+                        }
+                        (None, _) => return Err(format!("`{{job:{name}}}`: no job named `{name}`")),
+                    }
+                }
+                None => return Err(format!("unknown placeholder `{{{ph}}}` (define it under [vars])")),
+            }
+            rest = &tail[end + 1..];
         }
-        Ok(s.split_whitespace().map(str::to_string).collect())
+        out.push_str(rest);
+        Ok(out.split_whitespace().map(str::to_string).collect())
+    }
+
+    /// The jobs selected by `only` (comma-separated job names; each must name a job), or every
+    /// job without a filter. An unknown name is an error listing the job names.
+    pub fn select(&self, only: Option<&str>) -> Result<Vec<usize>, String> {
+        let Some(only) = only else { return Ok((0..self.jobs.len()).collect()) };
+        let mut pick = Vec::new();
+        for name in only.split(',').map(str::trim).filter(|n| !n.is_empty()) {
+            match self.jobs.iter().position(|j| j.name == name) {
+                Some(k) if !pick.contains(&k) => pick.push(k),
+                Some(_) => {}
+                None => {
+                    let names: Vec<&str> = self.jobs.iter().map(|j| j.name.as_str()).collect();
+                    return Err(format!("--only: no job named `{name}` (jobs: {})", names.join(", ")));
+                }
+            }
+        }
+        if pick.is_empty() {
+            return Err("--only: no job names given".into());
+        }
+        pick.sort_unstable();
+        Ok(pick)
     }
 }
 
@@ -137,6 +202,16 @@ mod tests {
         )
         .unwrap();
         assert_eq!(c.expand(&c.jobs[0], "x").unwrap(), vec!["fk", "orth3r", "--q", "0.1,-0.2,0.3", "--json"]);
+        let c = ExperimentConfig::parse(
+            "name = \"t\"\n[[jobs]]\nname = \"a\"\ncommand = \"fk orth3r --q 0,0,0 --png {out}/a.png\"\n\
+             [[jobs]]\nname = \"b\"\ncommand = \"draw {job:a}/x.csv --png {out}/b.png\"\n",
+            "t.toml",
+        )
+        .unwrap();
+        assert_eq!(c.expand(&c.jobs[0], "r/").unwrap()[4], "r/a/a.png");
+        assert_eq!(c.expand(&c.jobs[1], "r").unwrap()[1..], ["r/a/x.csv", "--png", "r/b/b.png"]);
+        assert_eq!(c.select(Some("b")).unwrap(), [1]);
+        assert!(c.select(Some("nomatch")).unwrap_err().contains("jobs: a, b"));
     }
 
     #[test]
@@ -149,6 +224,10 @@ mod tests {
             ("name = \"t\"\n[[jobs]]\nname = \"a\"\ncommand = \"fk {nope}\"\n", "jobs[0].command"),
             ("name = \"t\"\n[[jobs]]\nname = \"a\"\ncommand = \"fk\"\ncolour = 1\n", "colour"),
             ("name = \"t\"\n[[jobs]]\nname = \"a\"\ncommand = \"run x.toml\"\n", "jobs[0].command"),
+            ("name = \"t\"\n[[jobs]]\nname = \"README.md\"\ncommand = \"fk\"\n", "reserved"),
+            ("name = \"t\"\n[[jobs]]\nname = \"Summary.JSON\"\ncommand = \"fk\"\n", "reserved"),
+            ("name = \"t\"\n[[jobs]]\nname = \"a\"\ncommand = \"fk {job:b}\"\n[[jobs]]\nname = \"b\"\ncommand = \"fk\"\n", "does not run before"),
+            ("name = \"t\"\n[[jobs]]\nname = \"a\"\ncommand = \"fk {job:zz}\"\n", "no job named"),
         ];
         for (text, word) in cases {
             let e = ExperimentConfig::parse(text, "t.toml").unwrap_err().to_string();
