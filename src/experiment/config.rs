@@ -208,7 +208,7 @@ mod tests {
             "t.toml",
         )
         .unwrap();
-        assert_eq!(c.expand(&c.jobs[0], "r/").unwrap()[4], "r/a/a.png");
+        assert_eq!(c.expand(&c.jobs[0], "r/").unwrap()[5], "r/a/a.png");
         assert_eq!(c.expand(&c.jobs[1], "r").unwrap()[1..], ["r/a/x.csv", "--png", "r/b/b.png"]);
         assert_eq!(c.select(Some("b")).unwrap(), [1]);
         assert!(c.select(Some("nomatch")).unwrap_err().contains("jobs: a, b"));
