@@ -349,8 +349,10 @@ impl<'r> General6r<'r> {
         // accurate start, no eigenvalue pair is suspiciously close to real and the count is even
         // (real roots of a real pencil of even degree come in even numbers; a lost root of a
         // near-double pair leaves it odd).
-        let trusted =
-            elim.min_pivot >= NEAR_SINGULAR_TRUST && all_good && elim.loose == 0 && out.len().is_multiple_of(2);
+        let trusted = elim.min_pivot >= NEAR_SINGULAR_TRUST
+            && all_good
+            && elim.loose == 0
+            && out.len().is_multiple_of(2);
         if elim.min_pivot < NEAR_SINGULAR_PIVOT && !trusted {
             for e in &elim.forms {
                 if e.pivot < NEAR_SINGULAR_PIVOT {
