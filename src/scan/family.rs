@@ -238,6 +238,12 @@ impl Family {
         self.members.is_empty()
     }
 
+    /// The base robot, unchanged (for settings that depend only on the robot's structure:
+    /// joint count, joint types; every member shares them).
+    pub fn base_robot(&self) -> Result<Robot, robot::RobotError> {
+        self.base.build(&self.source)
+    }
+
     /// Build member `idx` as a robot (its name is `family#idx`).
     pub fn robot(&self, idx: usize) -> Result<Robot, robot::RobotError> {
         let mut f = self.base.clone();
