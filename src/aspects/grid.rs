@@ -31,7 +31,7 @@ use super::path::{self, PathResult, PathSettings, PathStatus, SearchGraph, Segme
 use super::unionfind::{compact, UnionFind, Winding, NONE};
 use super::{
     check_q, fixed_configuration, AspectError, AspectMap, AspectSettings, Component, Domain, Evidence,
-    Location, MapStats,
+    Location, MapStats, MAX_GRID_NODES,
 };
 use crate::kinematics;
 use crate::robot::{Robot, MAX_JOINTS};
@@ -130,6 +130,31 @@ pub struct GridMap {
     stats: MapStats,
 }
 
+/// Bytes per node of a grid build, without the union-find offsets: the label (1), the
+/// union-find parent (4) and the component id (4).
+pub const BUILD_BYTES_PER_NODE: u128 = 9;
+
+/// Estimated peak memory (bytes) of building a grid of `nodes` nodes with `periodic` periodic
+/// axes: [`BUILD_BYTES_PER_NODE`] plus a 2-byte wrap offset per periodic axis, per node.
+pub fn build_bytes(nodes: u128, periodic: usize) -> u128 {
+    nodes.saturating_mul(BUILD_BYTES_PER_NODE + 2 * periodic as u128)
+}
+
+fn too_large(axes: &[Axis], total: u128, settings: &AspectSettings, subcells: bool) -> AspectError {
+    let mut shape = axes.iter().map(|a| a.n.to_string()).collect::<Vec<_>>().join(" x ");
+    if subcells {
+        shape = format!("{shape} cells plus subcells");
+    }
+    let periodic = axes.iter().filter(|a| a.periodic).count();
+    AspectError::TooLarge {
+        shape,
+        nodes: total,
+        max: settings.max_nodes,
+        bytes: build_bytes(total, periodic),
+        certified: settings.certified,
+    }
+}
+
 impl GridMap {
     /// Build the map: label the grid and find its components.
     ///
@@ -160,8 +185,8 @@ impl GridMap {
             })
             .collect();
         let total: u128 = axes.iter().map(|a| a.n as u128).product();
-        if total > settings.max_nodes as u128 || total >= u32::MAX as u128 / 2 {
-            return Err(AspectError::TooLarge { nodes: total, max: settings.max_nodes });
+        if total > settings.max_nodes as u128 || total > MAX_GRID_NODES as u128 {
+            return Err(too_large(&axes, total, settings, false));
         }
         let n_cells = total as usize;
         let mut strides = vec![1usize; k];
@@ -480,8 +505,8 @@ impl GridMap {
         self.labels = labels;
         let count: usize = rows.iter().map(|r| r.len()).sum();
         let total = self.n_cells as u128 + (count as u128) * (mk as u128);
-        if total > self.settings.max_nodes as u128 || total >= u32::MAX as u128 / 2 {
-            return Err(AspectError::TooLarge { nodes: total, max: self.settings.max_nodes });
+        if total > self.settings.max_nodes as u128 || total > MAX_GRID_NODES as u128 {
+            return Err(too_large(&self.axes, total, &self.settings, true));
         }
         self.mixed = Vec::with_capacity(count);
         self.sub_labels = Vec::with_capacity(count * mk);

@@ -148,8 +148,42 @@ pub struct AspectSettings {
     pub roadmap_k: usize,
     /// Roadmap: random seed (ChaCha8). Default 0.
     pub seed: u64,
-    /// Largest number of grid nodes (plus subcells) accepted, a memory guard. Default `2^31`.
+    /// Largest number of grid nodes (plus subcells in certified mode) accepted, a memory guard
+    /// checked before anything is allocated: building a grid takes about
+    /// [`grid::BUILD_BYTES_PER_NODE`] bytes per node plus 2 per periodic axis (17 on a 4-axis
+    /// torus), so the default `2^28` (268 435 456 nodes) is about 3.5 GB at most (the CRX
+    /// certified map at resolution 16, about 1.75 GiB, fits). At most [`MAX_GRID_NODES`] (the
+    /// `u32` node ids). The refusal ([`AspectError::TooLarge`]) gives the node count, the memory
+    /// estimate, and the settings to change.
     pub max_nodes: usize,
+}
+
+/// Upper limit of [`AspectSettings::max_nodes`]: grid node ids are `u32`, with the top half
+/// reserved.
+pub const MAX_GRID_NODES: usize = (u32::MAX / 2) as usize - 1;
+
+/// Upper limit of [`AspectSettings::roadmap_samples`] (about 0.8 GB for a 6R at `roadmap_k` =
+/// 12; see [`roadmap_bytes`]).
+pub const MAX_ROADMAP_SAMPLES: usize = 2_000_000;
+
+/// Upper limit of [`AspectSettings::roadmap_k`].
+pub const MAX_ROADMAP_K: usize = 64;
+
+/// Approximate memory (bytes) of a roadmap of `samples` samples over `dof` joints with `k`
+/// neighbours each: the samples (`8 dof`), a sign, and per neighbour the edge, its order, state
+/// and two adjacency entries (about 30 bytes).
+pub fn roadmap_bytes(samples: usize, dof: usize, k: usize) -> u128 {
+    samples as u128 * (8 * dof as u128 + 1 + 30 * k as u128)
+}
+
+/// `bytes` in a short human unit (`"3.4 GB"`, `"120 MB"`).
+pub(crate) fn human_bytes(bytes: u128) -> String {
+    let b = bytes as f64;
+    if b >= 1e9 {
+        format!("{:.1} GB", b / 1e9)
+    } else {
+        format!("{:.0} MB", (b / 1e6).max(1.0))
+    }
 }
 
 impl Default for AspectSettings {
@@ -165,7 +199,7 @@ impl Default for AspectSettings {
             roadmap_samples: 20000,
             roadmap_k: 12,
             seed: 0,
-            max_nodes: 1 << 31,
+            max_nodes: 1 << 28,
         }
     }
 }
@@ -192,12 +226,34 @@ impl AspectSettings {
         if self.subdivision_levels > 8 {
             return bad("subdivision_levels", format!("must be <= 8, got {}", self.subdivision_levels));
         }
+        if !(1..=MAX_GRID_NODES).contains(&self.max_nodes) {
+            return bad(
+                "max_nodes",
+                format!(
+                    "must lie in 1..={MAX_GRID_NODES} (u32 node ids; {MAX_GRID_NODES} nodes take about {}), got {}",
+                    human_bytes(grid::build_bytes(MAX_GRID_NODES as u128, 0)),
+                    self.max_nodes
+                ),
+            );
+        }
         if self.sampler == Sampler::Roadmap {
             if self.roadmap_samples < 2 {
                 return bad("roadmap_samples", format!("must be >= 2, got {}", self.roadmap_samples));
             }
-            if self.roadmap_k == 0 {
-                return bad("roadmap_k", "must be >= 1".into());
+            if self.roadmap_samples > MAX_ROADMAP_SAMPLES {
+                return bad(
+                    "roadmap_samples",
+                    format!(
+                        "at most {MAX_ROADMAP_SAMPLES} (about {} for 6 joints at roadmap_k = {}), got {} (about {}); lower it (CLI --samples, --map-samples)",
+                        human_bytes(roadmap_bytes(MAX_ROADMAP_SAMPLES, 6, self.roadmap_k)),
+                        self.roadmap_k,
+                        self.roadmap_samples,
+                        human_bytes(roadmap_bytes(self.roadmap_samples, 6, self.roadmap_k))
+                    ),
+                );
+            }
+            if !(1..=MAX_ROADMAP_K).contains(&self.roadmap_k) {
+                return bad("roadmap_k", format!("must lie in 1..={MAX_ROADMAP_K}, got {}", self.roadmap_k));
             }
             if self.certified {
                 return bad("certified", "certified mode needs the grid sampler".into());
@@ -228,13 +284,24 @@ pub enum AspectError {
         /// What is wrong.
         msg: String,
     },
-    /// The grid would exceed `max_nodes`.
-    #[error("grid too large: {nodes} nodes exceed max_nodes = {max}")]
+    /// The grid would exceed `max_nodes` (checked before allocating).
+    #[error(
+        "grid too large: {shape} = {nodes} nodes (about {} to build) exceed max_nodes = {max}; lower the resolution (setting `resolution`, CLI --resolution / --map-resolution{}) or raise `max_nodes` (at most {MAX_GRID_NODES})",
+        human_bytes(*bytes),
+        if *certified { ", or certified `subdivision_levels`, CLI --levels" } else { "" }
+    )]
     TooLarge {
+        /// The grid's nodes per axis, e.g. `512 x 512 x 512 x 512` (plus subcells in certified
+        /// mode).
+        shape: String,
         /// Requested nodes.
         nodes: u128,
         /// Limit.
         max: usize,
+        /// Estimated peak memory of the build (bytes, [`grid::build_bytes`]).
+        bytes: u128,
+        /// Whether the subcells of certified mode are counted.
+        certified: bool,
     },
     /// `det J` depends on no joint (degenerate robot).
     #[error("det J of robot `{0}` depends on no joint: nothing to map")]

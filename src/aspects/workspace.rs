@@ -137,33 +137,94 @@ fn project(axis: &(Vector3<f64>, Vector3<f64>), p: &Vector3<f64>) -> (f64, f64) 
     (rho, z)
 }
 
+/// Smallest and largest `width` (pixels along `rho`) of [`workspace_section`].
+pub const WIDTH_RANGE: (usize, usize) = (16, 8192);
+
+/// Smallest and largest grid resolution `res` (cells per joint over `(q2, q3)`) of
+/// [`workspace_section`]; a smaller `res` is raised to the smallest.
+pub const RESOLUTION_RANGE: (usize, usize) = (8, 8192);
+
+/// Largest estimated memory of [`workspace_section`]'s pixel buffers (1 GiB), see
+/// [`section_bytes`].
+pub const MAX_SECTION_BYTES: u128 = 1 << 30;
+
+/// Estimated memory (bytes) of the section's buffers: `(bands + 1)` copies of the `nx x ny`
+/// `u16` counts, each with one count per tracked component (`components`, at most 32), plus
+/// the `res x res` corner images (16 bytes each).
+pub fn section_bytes(nx: usize, ny: usize, components: usize, bands: usize, res: usize) -> u128 {
+    let px = nx as u128 * ny as u128;
+    (bands as u128 + 1) * px * 2 * (1 + components as u128) + 16 * (res as u128) * (res as u128)
+}
+
+/// Check that `robot` has a `(rho, z)` workspace section: 3 joints and a position task.
+///
+/// Call it before building the map for the section: the map over all relevant joints of a 6R
+/// is much larger than the one over `(q2, q3)`, and its size is not the problem.
+///
+/// # Errors
+/// [`AspectError::Unsupported`] saying that the section needs a 3R position robot.
+pub fn check_robot(robot: &Robot) -> Result<(), AspectError> {
+    if robot.task != Task::Position || robot.dof() != 3 {
+        let task = match robot.task {
+            Task::Position => "position",
+            Task::Pose => "pose",
+        };
+        return Err(AspectError::Unsupported(format!(
+            "the (rho, z) workspace section needs a 3R position robot (3 joints, position task); `{}` has {} joints and a {task} task",
+            robot.name,
+            robot.dof()
+        )));
+    }
+    Ok(())
+}
+
+/// Check the sizes of [`workspace_section`] before anything is computed.
+///
+/// # Errors
+/// [`AspectError::InvalidSetting`] naming `width` when outside [`WIDTH_RANGE`] or
+/// `resolution` when above the top of [`RESOLUTION_RANGE`].
+pub fn check_sizes(res: usize, width: usize) -> Result<(), AspectError> {
+    if !(WIDTH_RANGE.0..=WIDTH_RANGE.1).contains(&width) {
+        return Err(AspectError::InvalidSetting {
+            field: "width".into(),
+            msg: format!("pixels along rho must lie in {}..={}, got {width}", WIDTH_RANGE.0, WIDTH_RANGE.1),
+        });
+    }
+    if res > RESOLUTION_RANGE.1 {
+        return Err(AspectError::InvalidSetting {
+            field: "resolution".into(),
+            msg: format!(
+                "grid cells per joint must be at most {}, got {res}",
+                RESOLUTION_RANGE.1
+            ),
+        });
+    }
+    Ok(())
+}
+
 /// Compute the section: a torus grid of `res x res` cells over `(q2, q3)`, rasterised into
 /// `width` pixels along `rho` (the `z` pixel count follows from the aspect ratio). With `map`
 /// (a grid over `(q2, q3)`), the per-aspect counts too.
 ///
 /// # Errors
-/// The robot is not a 3-joint position-task robot.
+/// The robot is not a 3-joint position-task robot ([`check_robot`]); `width` or `res` outside
+/// their ranges ([`check_sizes`]); buffers estimated above [`MAX_SECTION_BYTES`] (a tall,
+/// narrow section: lower `width`).
 pub fn workspace_section(
     robot: &Robot,
     map: Option<&GridMap>,
     res: usize,
     width: usize,
 ) -> Result<WorkspaceSection, AspectError> {
-    if robot.task != Task::Position || robot.dof() != 3 {
-        return Err(AspectError::Unsupported(format!(
-            "the (rho, z) workspace section needs a 3R positioning robot (`{}` is {:?} with {} joints)",
-            robot.name,
-            robot.task,
-            robot.dof()
-        )));
-    }
+    check_robot(robot)?;
+    check_sizes(res, width)?;
+    let res = res.max(RESOLUTION_RANGE.0);
     if let Some(m) = map {
         let ax: Vec<usize> = m.axes().iter().map(|a| a.joint).collect();
         if ax != [1, 2] {
             return Err(AspectError::Unsupported("the aspect map must be over (q2, q3)".into()));
         }
     }
-    let res = res.max(8);
     let axis1 = robot.axis_lines_at_zero()[0];
     let h = 2.0 * PI / res as f64;
     let node =
@@ -187,8 +248,29 @@ pub fn workspace_section(
     let pad = 0.05 * (r1 - r0).max(z1 - z0);
     let rho = (0.0f64.max(r0 - pad), r1 + pad);
     let zr = (z0 - pad, z1 + pad);
-    let nx = width.max(16);
-    let ny = ((nx as f64) * (zr.1 - zr.0) / (rho.1 - rho.0)).round().max(16.0) as usize;
+    let nx = width;
+    let ratio = (zr.1 - zr.0) / (rho.1 - rho.0);
+    if !ratio.is_finite() {
+        return Err(AspectError::Unsupported(format!(
+            "the workspace section of `{}` is degenerate (rho range {:?}, z range {:?})",
+            robot.name, rho, zr
+        )));
+    }
+    let ny_f = ((nx as f64) * ratio).round().max(16.0);
+    let bands = rayon::current_num_threads().max(1) * 2;
+    let tracked = map.map_or(0, |m| m.components().len().min(32));
+    let est = section_bytes(nx, ny_f.min(1e12) as usize, tracked, bands, res);
+    if ny_f > 1e12 || est > MAX_SECTION_BYTES {
+        return Err(AspectError::InvalidSetting {
+            field: "width".into(),
+            msg: format!(
+                "a section of {nx} x {ny_f} pixels needs about {} (at most {}); lower the width (CLI --width)",
+                super::human_bytes(est),
+                super::human_bytes(MAX_SECTION_BYTES)
+            ),
+        });
+    }
+    let ny = ny_f as usize;
     let to_px = |(r, z): (f64, f64)| -> (f64, f64) {
         ((r - rho.0) / (rho.1 - rho.0) * nx as f64, (z - zr.0) / (zr.1 - zr.0) * ny as f64)
     };
@@ -204,7 +286,6 @@ pub fn workspace_section(
     };
     let slot: HashMap<u32, usize> = big.iter().enumerate().map(|(s, &c)| (c, s)).collect();
     // Rasterise in parallel over bands of q2, each band into its own buffers.
-    let bands = rayon::current_num_threads().max(1) * 2;
     let per = res.div_ceil(bands);
     let parts: Vec<(Vec<u16>, Vec<u16>)> = (0..bands)
         .into_par_iter()

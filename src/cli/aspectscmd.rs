@@ -535,6 +535,9 @@ pub(super) fn draw_map(
 
 pub fn workspace_cmd(a: WorkspaceArgs) -> Result<ExitCode> {
     let robot = load_robot(&a.robot)?;
+    // the robot and the sizes first: the map of a 6R would be refused for its size instead
+    workspace::check_robot(&robot)?;
+    workspace::check_sizes(a.resolution, a.width).context("--width / --resolution")?;
     let settings = AspectSettings {
         domain: Domain::Torus,
         eps: a.eps,
@@ -634,7 +637,7 @@ pub fn connect_cmd(a: ConnectArgs) -> Result<ExitCode> {
     let settings = a.map.settings(&robot, a.domain)?;
     let res = ik::solve(&robot, &target, &IkSettings::default())?;
     let sols = match a.domain {
-        Domain::Limits => ik::with_copies(&robot, &res.solutions)
+        Domain::Limits => ik::try_with_copies(&robot, &res.solutions, &IkSettings::default())?
             .into_iter()
             .filter(|s| s.within_limits)
             .collect::<Vec<_>>(),

@@ -134,8 +134,10 @@ fn target_json(t: &Target) -> serde_json::Value {
 pub fn ik(a: IkArgs) -> Result<ExitCode> {
     let r = load_robot(&a.robot)?;
     let target = parse_target(&r, &a)?;
-    let res = ik::solve(&r, &target, &IkSettings::default())?;
-    let sols = if a.no_copies { res.solutions.clone() } else { ik::with_copies(&r, &res.solutions) };
+    let settings = IkSettings::default();
+    let res = ik::solve(&r, &target, &settings)?;
+    let sols =
+        if a.no_copies { res.solutions.clone() } else { ik::try_with_copies(&r, &res.solutions, &settings)? };
     if a.json {
         print_json(&json!({
             "robot": r.name,

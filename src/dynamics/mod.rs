@@ -12,7 +12,8 @@
 //!
 //! # Conventions
 //! Arguments are slices with at least `robot.dof()` entries (q in rad, qd in rad/s, qdd in
-//! rad/s^2; checked in debug builds); results are fixed-size (`[f64; 6]`, [`nalgebra::Matrix6`])
+//! rad/s^2; a shorter slice panics with a message naming it and both sizes, checked in release
+//! builds too; [`check_sizes`] and [`try_inverse_dynamics`] return a typed error instead); results are fixed-size (`[f64; 6]`, [`nalgebra::Matrix6`])
 //! with the first `n = robot.dof()` entries used and the rest zero. Nothing allocates.
 //!
 //! Internally everything is computed in world-frame spatial algebra ([`spatial`]); the
@@ -22,6 +23,6 @@ pub mod rnea;
 pub mod spatial;
 
 pub use rnea::{
-    forward_dynamics, friction_torques, gravity_torques, inverse_dynamics, inverse_dynamics_derivatives,
-    mass_matrix,
+    check_sizes, forward_dynamics, friction_torques, gravity_torques, inverse_dynamics, inverse_dynamics_derivatives,
+    mass_matrix, try_inverse_dynamics,
 };

@@ -44,12 +44,62 @@ pub(crate) struct Chain {
     pub body: [BodyInertia; N],
 }
 
+/// The release-mode size check of the public entry points (see [`crate::dynamics`]).
+#[inline]
+#[track_caller]
+fn assert_len(robot: &Robot, v: &[f64], what: &str, func: &str) {
+    assert!(
+        v.len() >= robot.dof(),
+        "dynamics::{func}: `{what}` has {} values, robot `{}` has {} joints (use dynamics::check_sizes first)",
+        v.len(),
+        robot.name,
+        robot.dof()
+    );
+}
+
+/// Check that `q`, `qd` and `qdd` (or `tau`) have exactly `robot.dof()` entries each.
+///
+/// # Errors
+/// [`crate::kinematics::SizeError`] naming the first slice of the wrong length, with both sizes.
+///
+/// # Example
+/// ```
+/// let ur = cuspidal::robot::bundled("ur10").unwrap();
+/// let e = cuspidal::dynamics::check_sizes(&ur, &[0.0; 6], &[0.0; 3], &[0.0; 6]).unwrap_err();
+/// assert_eq!((e.what, e.got), ("qd", 3));
+/// ```
+pub fn check_sizes(
+    robot: &Robot,
+    q: &[f64],
+    qd: &[f64],
+    qdd: &[f64],
+) -> Result<(), crate::kinematics::SizeError> {
+    crate::kinematics::check_configuration(robot, q, "q")?;
+    crate::kinematics::check_configuration(robot, qd, "qd")?;
+    crate::kinematics::check_configuration(robot, qdd, "qdd")
+}
+
+/// [`inverse_dynamics`] for untrusted input.
+///
+/// # Errors
+/// [`crate::kinematics::SizeError`] (see [`check_sizes`]).
+pub fn try_inverse_dynamics(
+    robot: &Robot,
+    q: &[f64],
+    qd: &[f64],
+    qdd: &[f64],
+) -> Result<[f64; N], crate::kinematics::SizeError> {
+    check_sizes(robot, q, qd, qdd)?;
+    Ok(inverse_dynamics(robot, q, qd, qdd))
+}
+
 /// Evaluate the joint axes and link inertias in the world frame at `q` (rad).
 #[inline]
+#[track_caller]
 pub(crate) fn chain(robot: &Robot, q: &[f64]) -> Chain {
     let n = robot.dof();
     debug_assert!(n <= N, "at most {N} joints");
-    debug_assert!(q.len() >= n, "q has {} entries, robot has {n} joints", q.len());
+    assert_len(robot, q, "q", "chain");
     let mut c = Chain {
         n,
         s: [Vector6::zeros(); N],
@@ -148,8 +198,12 @@ pub(crate) fn mass_chain(c: &Chain) -> Matrix6<f64> {
 /// Joint torques (N m) `tau = M(q) qdd + C(q, qd) qd + g(q) + tau_f(qd)` by recursive Newton–Euler.
 ///
 /// # Arguments
-/// - `q` (rad), `qd` (rad/s), `qdd` (rad/s^2): at least `robot.dof()` entries each (checked in
-///   debug builds); entries past `robot.dof()` are ignored.
+/// - `q` (rad), `qd` (rad/s), `qdd` (rad/s^2): at least `robot.dof()` entries each; entries
+///   past `robot.dof()` are ignored.
+///
+/// # Panics
+/// When a slice is shorter than `robot.dof()`, with a message naming it and both sizes;
+/// [`try_inverse_dynamics`] returns an error instead.
 ///
 /// # Behaviour
 /// Gravity is `robot.gravity` (world, m/s^2); friction is `tau_f = viscous qd + coulomb
@@ -165,9 +219,11 @@ pub(crate) fn mass_chain(c: &Chain) -> Matrix6<f64> {
 /// let g = gravity_torques(&r, &q);
 /// assert!((tau[1] - g[1]).abs() < 1e-12);
 /// ```
+#[track_caller]
 pub fn inverse_dynamics(robot: &Robot, q: &[f64], qd: &[f64], qdd: &[f64]) -> [f64; N] {
-    let n = robot.dof();
-    debug_assert!(qd.len() >= n && qdd.len() >= n);
+    for (v, w) in [(q, "q"), (qd, "qd"), (qdd, "qdd")] {
+        assert_len(robot, v, w, "inverse_dynamics");
+    }
     let c = chain(robot, q);
     let mut tau = rnea_chain(robot, &c, Some(qd), Some(qdd));
     for (i, j) in robot.joints.iter().enumerate() {
@@ -185,6 +241,10 @@ pub fn inverse_dynamics(robot: &Robot, q: &[f64], qd: &[f64], qdd: &[f64]) -> [f
 /// # Behaviour
 /// Exact analytic derivatives of the recursive Newton–Euler algorithm (see the module docs for
 /// the recursions), not finite differences. Allocation-free; about 2 us for a 6R (benches/rnea.rs).
+///
+/// # Panics
+/// When a slice is shorter than `robot.dof()` (see [`inverse_dynamics`]).
+#[track_caller]
 pub fn inverse_dynamics_derivatives(
     robot: &Robot,
     q: &[f64],
@@ -192,7 +252,9 @@ pub fn inverse_dynamics_derivatives(
     qdd: &[f64],
 ) -> ([f64; N], Matrix6<f64>, Matrix6<f64>, Matrix6<f64>) {
     let n = robot.dof();
-    debug_assert!(qd.len() >= n && qdd.len() >= n);
+    for (v, w) in [(q, "q"), (qd, "qd"), (qdd, "qdd")] {
+        assert_len(robot, v, w, "inverse_dynamics_derivatives");
+    }
     let c = chain(robot, q);
     let s = &c.s;
 
@@ -282,20 +344,34 @@ pub fn inverse_dynamics_derivatives(
 /// Joint-space mass matrix `M(q)` (kg m^2), 6x6 with the first `robot.dof()` rows and columns
 /// used (the rest zero), by the composite-rigid-body algorithm. Symmetric positive definite for
 /// a valid robot.
+///
+/// # Panics
+/// When `q` is shorter than `robot.dof()` (see [`inverse_dynamics`]).
+#[track_caller]
 pub fn mass_matrix(robot: &Robot, q: &[f64]) -> Matrix6<f64> {
+    assert_len(robot, q, "q", "mass_matrix");
     mass_chain(&chain(robot, q))
 }
 
 /// Gravity torques `g(q)` (N m): the torques that hold the robot at rest at `q` (rad), friction
 /// excluded.
+///
+/// # Panics
+/// When `q` is shorter than `robot.dof()` (see [`inverse_dynamics`]).
+#[track_caller]
 pub fn gravity_torques(robot: &Robot, q: &[f64]) -> [f64; N] {
+    assert_len(robot, q, "q", "gravity_torques");
     rnea_chain(robot, &chain(robot, q), None, None)
 }
 
 /// Friction torques (N m) at joint rates `qd` (rad/s): `viscous qd + coulomb tanh(qd / smoothing)`
 /// per joint.
+///
+/// # Panics
+/// When `qd` is shorter than `robot.dof()` (see [`inverse_dynamics`]).
+#[track_caller]
 pub fn friction_torques(robot: &Robot, qd: &[f64]) -> [f64; N] {
-    debug_assert!(qd.len() >= robot.dof());
+    assert_len(robot, qd, "qd", "friction_torques");
     let mut tau = [0.0; N];
     for (i, j) in robot.joints.iter().enumerate() {
         tau[i] = friction_and_slope(&j.friction, qd[i]).0;
@@ -308,9 +384,15 @@ pub fn friction_torques(robot: &Robot, qd: &[f64]) -> [f64; N] {
 ///
 /// Solved by Cholesky on the `n x n` block; if `M` is not positive definite (an invalid robot),
 /// the result is NaN.
+///
+/// # Panics
+/// When a slice is shorter than `robot.dof()` (see [`inverse_dynamics`]).
+#[track_caller]
 pub fn forward_dynamics(robot: &Robot, q: &[f64], qd: &[f64], tau: &[f64]) -> [f64; N] {
     let n = robot.dof();
-    debug_assert!(qd.len() >= n && tau.len() >= n);
+    for (v, w) in [(q, "q"), (qd, "qd"), (tau, "tau")] {
+        assert_len(robot, v, w, "forward_dynamics");
+    }
     let c = chain(robot, q);
     let mut bias = rnea_chain(robot, &c, Some(qd), None);
     for (i, j) in robot.joints.iter().enumerate() {

@@ -38,11 +38,24 @@ pub struct IkSettings {
     pub tol_dedupe: f64,
     /// Maximum Newton polishing iterations per candidate. Default 30.
     pub max_polish_iter: usize,
+    /// Largest number of configurations (solutions and their joint-limit copies `q + 2 pi k`
+    /// together) that [`try_with_copies`] and the candidate sets enumerate, a memory guard:
+    /// limits of `+-1000 rad` give about `318^n` copies per solution. The count is computed
+    /// before anything is allocated (each configuration takes about [`COPY_BYTES`] bytes).
+    /// Default [`DEFAULT_MAX_COPIES`] (100 000, about 13 MB; `+-2 pi` limits on all six joints
+    /// of a 6R with 16 solutions give at most 16 * 3^6 = 11 664).
+    pub max_copies: usize,
 }
+
+/// Default of [`IkSettings::max_copies`].
+pub const DEFAULT_MAX_COPIES: usize = 100_000;
+
+/// Approximate memory of one enumerated configuration ([`IkSolution`] with a 6-joint `q`), bytes.
+pub const COPY_BYTES: usize = 136;
 
 impl Default for IkSettings {
     fn default() -> Self {
-        IkSettings { tol_residual: 1e-10, tol_dedupe: 1e-6, max_polish_iter: 30 }
+        IkSettings { tol_residual: 1e-10, tol_dedupe: 1e-6, max_polish_iter: 30, max_copies: DEFAULT_MAX_COPIES }
     }
 }
 
@@ -61,6 +74,9 @@ impl IkSettings {
                 self.tol_dedupe
             )));
         }
+        if self.max_copies == 0 {
+            return Err(IkError::Settings("max_copies must be >= 1, got 0".to_string()));
+        }
         Ok(())
     }
 }
@@ -77,12 +93,26 @@ pub enum Target {
 impl Target {
     /// The target of the robot's task reached by the configuration `q` (rad): its tool
     /// position for position tasks, its tool pose for pose tasks.
+    ///
+    /// # Panics
+    /// When `q` has fewer than `robot.dof()` entries; [`Target::try_from_q`] returns an error.
+    #[track_caller]
     pub fn from_q(robot: &Robot, q: &[f64]) -> Target {
         let tool = kinematics::fk(robot, q);
         match robot.task {
             Task::Position => Target::Position(tool.pos),
             Task::Pose => Target::Pose(tool),
         }
+    }
+
+    /// [`Target::from_q`] for untrusted input.
+    ///
+    /// # Errors
+    /// [`IkError::SizeMismatch`] unless `q` has `robot.dof()` entries, [`IkError::NonFinite`]
+    /// for a NaN or infinite entry.
+    pub fn try_from_q(robot: &Robot, q: &[f64]) -> Result<Target, IkError> {
+        check_q(robot, q, "q")?;
+        Ok(Target::from_q(robot, q))
     }
 
     /// `"position"` or `"pose"`.
@@ -161,6 +191,43 @@ pub enum IkError {
     /// Invalid settings.
     #[error("invalid IK settings: {0}")]
     Settings(String),
+    /// The joint limits give more configurations `q + 2 pi k` than [`IkSettings::max_copies`].
+    #[error(
+        "robot `{robot}`: the joint limits give {count} configurations (IK solutions and their copies q + 2 pi k), more than max_copies = {max} (about {mb:.0} MB); narrow the joint limits, raise IkSettings::max_copies, or list the solutions without copies (`ik --no-copies`)"
+    )]
+    TooManyCopies {
+        /// Robot name.
+        robot: String,
+        /// Configurations the limits give (saturating at `u128::MAX`).
+        count: u128,
+        /// The limit.
+        max: usize,
+        /// Their estimated memory (MB, [`COPY_BYTES`] each).
+        mb: f64,
+    },
+    /// The candidate set `R(z0, zT)` has more pairs than [`IkSettings::max_copies`].
+    #[error(
+        "robot `{robot}`: {count} candidate pairs (IK solutions and copies of both targets), more than max_copies = {max}; narrow the joint limits or raise IkSettings::max_copies"
+    )]
+    TooManyPairs {
+        /// Robot name.
+        robot: String,
+        /// Pairs.
+        count: u128,
+        /// The limit.
+        max: usize,
+    },
+}
+
+/// Size and finiteness of a configuration.
+fn check_q(robot: &Robot, q: &[f64], what: &'static str) -> Result<(), IkError> {
+    if q.len() != robot.dof() {
+        return Err(IkError::SizeMismatch { robot: robot.name.clone(), dof: robot.dof(), got: q.len() });
+    }
+    if q.iter().any(|x| !x.is_finite()) {
+        return Err(IkError::NonFinite { what });
+    }
+    Ok(())
 }
 
 /// One inverse-kinematic solution with its kinematic labels.
@@ -188,6 +255,10 @@ pub struct IkSolution {
 
 impl IkSolution {
     /// Label a configuration `q` (rad) for `target`: residual, `det J`, sign, `mu`, limits.
+    ///
+    /// # Panics
+    /// When `q` has fewer than `robot.dof()` entries (see [`crate::kinematics`], `# Sizes`).
+    #[track_caller]
     pub fn new(robot: &Robot, target: &Target, q: Vec<f64>) -> IkSolution {
         let ev = kinematics::evaluate(robot, &q);
         let residual = match target {
@@ -353,6 +424,83 @@ fn joint_copies(robot: &Robot, i: usize, q: f64) -> Vec<f64> {
     (k_lo..=k_hi).map(|k| q + two_pi * k as f64).filter(|x| l.contains(*x)).collect()
 }
 
+/// Number of values `q + 2 pi k` of joint `i` inside its limits (what [`joint_copies`]
+/// returns), without enumerating them.
+fn joint_copy_count(robot: &Robot, i: usize, q: f64) -> u128 {
+    let l = &robot.joints[i].limits;
+    if l.continuous {
+        return 1;
+    }
+    let two_pi = 2.0 * PI;
+    let (lo, hi) = (((l.q_min - q) / two_pi).ceil(), ((l.q_max - q) / two_pi).floor());
+    if !(lo.is_finite() && hi.is_finite()) {
+        return u128::MAX;
+    }
+    if hi < lo {
+        return 0;
+    }
+    // the ends may fall outside by rounding; check them as joint_copies does
+    let mut n = (hi - lo) as u128 + 1;
+    if !l.contains(q + two_pi * lo) {
+        n -= 1;
+    }
+    if hi > lo && !l.contains(q + two_pi * hi) {
+        n -= 1;
+    }
+    n
+}
+
+/// How many entries [`with_copies`] would return for `sols` (saturating), computed from the
+/// limits without allocating: the solutions themselves plus, per solution, the product over
+/// the joints of its values inside the limits, minus one when the solution itself is inside.
+pub fn count_copies(robot: &Robot, sols: &[IkSolution]) -> u128 {
+    let n = robot.dof();
+    let mut total = sols.len() as u128;
+    for s in sols {
+        if s.q.len() != n {
+            continue;
+        }
+        let per = (0..n).map(|j| joint_copy_count(robot, j, s.q[j])).fold(1u128, |a, c| a.saturating_mul(c));
+        let own = u128::from(per > 0 && robot.within_limits(&s.q));
+        total = total.saturating_add(per - own.min(per));
+    }
+    total
+}
+
+/// [`with_copies`] with a memory guard: refuses before allocating when the copies exceed
+/// `settings.max_copies`.
+///
+/// # Errors
+/// [`IkError::TooManyCopies`] with the count and its memory estimate when
+/// [`count_copies`] exceeds [`IkSettings::max_copies`]; [`IkError::Settings`] for invalid
+/// settings.
+///
+/// # Example
+/// ```
+/// use cuspidal::ik::{self, IkSettings, Target};
+/// let r = cuspidal::robot::bundled("orth3r").unwrap();
+/// let res = ik::solve(&r, &Target::from_q(&r, &[0.3, -1.2, 2.0]), &IkSettings::default()).unwrap();
+/// let tight = IkSettings { max_copies: 1, ..IkSettings::default() };
+/// assert!(matches!(ik::try_with_copies(&r, &res.solutions, &tight), Err(ik::IkError::TooManyCopies { .. })));
+/// ```
+pub fn try_with_copies(
+    robot: &Robot,
+    sols: &[IkSolution],
+    settings: &IkSettings,
+) -> Result<Vec<IkSolution>, IkError> {
+    settings.validate()?;
+    let count = count_copies(robot, sols);
+    if count > settings.max_copies as u128 {
+        return Err(IkError::TooManyCopies {
+            robot: robot.name.clone(),
+            count,
+            max: settings.max_copies,
+            mb: count as f64 * COPY_BYTES as f64 / 1e6,
+        });
+    }
+    Ok(enumerate_copies(robot, sols))
+}
+
 /// Joint-limit copies of IK solutions (paper Sec. II-B).
 ///
 /// # Behavior
@@ -367,7 +515,24 @@ fn joint_copies(robot: &Robot, i: usize, q: f64) -> Vec<f64> {
 /// So the configurations inside the limits are the output entries with `within_limits`; an input
 /// solution outside the limits (e.g. `q2 = -1` for limits `[0.82, 5.46]`) stays at its index with
 /// `within_limits = false`, and its copy inside (`q2 = -1 + 2 pi`) follows.
+///
+/// # Memory guard
+/// At most [`DEFAULT_MAX_COPIES`] entries are returned: when the limits give more (see
+/// [`count_copies`]; `+-1000 rad` limits give about `318^n` per solution), the list holds the
+/// solutions only, each with `within_limits` as above. Use [`try_with_copies`] to get
+/// [`IkError::TooManyCopies`] instead, with the count and the setting to change.
 pub fn with_copies(robot: &Robot, sols: &[IkSolution]) -> Vec<IkSolution> {
+    match try_with_copies(robot, sols, &IkSettings::default()) {
+        Ok(v) => v,
+        Err(_) => sols
+            .iter()
+            .map(|s| IkSolution { copies_of: None, within_limits: robot.within_limits(&s.q), ..s.clone() })
+            .collect(),
+    }
+}
+
+/// The enumeration behind [`with_copies`] (no guard).
+fn enumerate_copies(robot: &Robot, sols: &[IkSolution]) -> Vec<IkSolution> {
     let n = robot.dof();
     let mut out: Vec<IkSolution> = sols
         .iter()
@@ -420,7 +585,7 @@ fn admissible(
     settings: &IkSettings,
 ) -> Result<Vec<(usize, IkSolution)>, IkError> {
     let res = solve(robot, target, settings)?;
-    Ok(with_copies(robot, &res.solutions)
+    Ok(try_with_copies(robot, &res.solutions, settings)?
         .into_iter()
         .enumerate()
         .map(|(k, s)| (s.copies_of.unwrap_or(k), s))
@@ -437,14 +602,10 @@ fn admissible(
 ///
 /// # Errors
 /// Those of [`solve`], [`IkError::SizeMismatch`] / [`IkError::NonFinite`] for a bad `q0`, and
-/// [`IkError::SingularStart`] when `det J(q0) = 0` exactly.
+/// [`IkError::SingularStart`] when `det J(q0) = 0` exactly, [`IkError::TooManyCopies`] when the
+/// limits give more than [`IkSettings::max_copies`] configurations.
 pub fn candidates_q0(robot: &Robot, q0: &[f64], target: &Target) -> Result<Vec<IkSolution>, IkError> {
-    if q0.len() != robot.dof() {
-        return Err(IkError::SizeMismatch { robot: robot.name.clone(), dof: robot.dof(), got: q0.len() });
-    }
-    if q0.iter().any(|x| !x.is_finite()) {
-        return Err(IkError::NonFinite { what: "q0" });
-    }
+    check_q(robot, q0, "q0")?;
     let s0 = sign_of(kinematics::det_j(robot, q0));
     if s0 == 0 {
         return Err(IkError::SingularStart);
@@ -468,7 +629,8 @@ pub fn candidates_q0(robot: &Robot, q0: &[f64], target: &Target) -> Result<Vec<I
 /// Uses [`IkSettings::default`].
 ///
 /// # Errors
-/// Those of [`solve`] for either target.
+/// Those of [`solve`] for either target, and [`IkError::TooManyCopies`] (see
+/// [`try_with_copies`]).
 pub fn candidate_pairs(
     robot: &Robot,
     z0: &Target,
@@ -478,6 +640,18 @@ pub fn candidate_pairs(
     let a = admissible(robot, z0, &settings)?;
     let same = same_target(z0, z_t);
     let b = if same { a.clone() } else { admissible(robot, z_t, &settings)? };
+    // count before allocating: the pairs are up to |a| |b|
+    let mut count = 0u128;
+    let bound = (a.len() as u128) * (b.len() as u128);
+    for (i, (ka, s)) in a.iter().enumerate().filter(|_| bound > settings.max_copies as u128) {
+        let start = if same { i + 1 } else { 0 };
+        if s.sign != 0 {
+            count += b.iter().skip(start).filter(|(kb, t)| t.sign == s.sign && !(same && ka == kb)).count() as u128;
+        }
+    }
+    if count > settings.max_copies as u128 {
+        return Err(IkError::TooManyPairs { robot: robot.name.clone(), count, max: settings.max_copies });
+    }
     let mut out = Vec::new();
     for (i, (ka, s)) in a.iter().enumerate() {
         if s.sign == 0 {

@@ -25,6 +25,10 @@ const EARLY_STOP: f64 = 1e-3;
 
 /// Residual of `q` (rad) with respect to `target`: the position error (m) for position
 /// targets, the max of position error (m) and rotation angle error (rad) for pose targets.
+///
+/// # Panics
+/// When `q` has fewer than `robot.dof()` entries (see [`crate::kinematics`], `# Sizes`).
+#[track_caller]
 pub fn residual(robot: &Robot, target: &Target, q: &[f64]) -> f64 {
     let tool = kinematics::fk(robot, q);
     residual_of(&tool, target)

@@ -13,10 +13,56 @@
 //!   latter does not depend on the tool point.
 //! - `det(D J)` with `D = diag(1/L, 1/L, 1/L, 1, 1, 1)` equals `det J / L^3` for pose tasks and
 //!   `det J` for position tasks; `mu = |det(D J)|` (paper eq. 6).
+//!
+//! # Sizes
+//! Every function taking a configuration `q` (rad) needs at least `robot.dof()` entries (entries
+//! past `robot.dof()` are ignored). A shorter slice panics with a message that names the function
+//! and both sizes (a release-mode check, one comparison; the hot paths stay allocation-free).
+//! Callers handling untrusted input check first with [`check_configuration`] or call
+//! [`try_evaluate`], which return a typed [`SizeError`] instead.
 
 use crate::math::Frame;
 use crate::robot::{Robot, Task, MAX_JOINTS};
 use nalgebra::{Matrix3, Matrix6, Vector3};
+
+/// A configuration slice of the wrong length (see the module's `# Sizes`).
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{what}: configuration has {got} values, robot `{robot}` has {dof} joints")]
+pub struct SizeError {
+    /// Which input (`q`, `qd`, ...).
+    pub what: &'static str,
+    /// Robot name.
+    pub robot: String,
+    /// Joints of the robot.
+    pub dof: usize,
+    /// Values given.
+    pub got: usize,
+}
+
+/// Check that `q` has exactly `robot.dof()` entries.
+///
+/// # Errors
+/// [`SizeError`] with both sizes otherwise.
+pub fn check_configuration(robot: &Robot, q: &[f64], what: &'static str) -> Result<(), SizeError> {
+    if q.len() == robot.dof() {
+        Ok(())
+    } else {
+        Err(SizeError { what, robot: robot.name.clone(), dof: robot.dof(), got: q.len() })
+    }
+}
+
+/// The release-mode size check of the panicking entry points.
+#[inline]
+#[track_caller]
+pub(crate) fn assert_size(robot: &Robot, q: &[f64], func: &'static str) {
+    assert!(
+        q.len() >= robot.dof(),
+        "{func}: configuration has {} values, robot `{}` has {} joints (use kinematics::check_configuration first)",
+        q.len(),
+        robot.name,
+        robot.dof()
+    );
+}
 
 /// Results of one forward-kinematics evaluation.
 #[derive(Clone, Copy, Debug)]
@@ -44,10 +90,12 @@ impl Default for KinData {
 
 /// Evaluate the forward kinematics of every joint frame and the tool at `q` (rad).
 ///
-/// `q.len()` must equal `robot.dof()` (checked in debug builds).
+/// # Panics
+/// When `q` has fewer than `robot.dof()` entries (see the module's `# Sizes`).
 #[inline]
+#[track_caller]
 pub fn forward(robot: &Robot, q: &[f64]) -> KinData {
-    debug_assert_eq!(q.len(), robot.dof());
+    assert_size(robot, q, "kinematics::forward");
     let mut d = KinData { n: robot.dof(), ..Default::default() };
     let mut t = robot.base;
     for (i, j) in robot.joints.iter().enumerate() {
@@ -61,12 +109,16 @@ pub fn forward(robot: &Robot, q: &[f64]) -> KinData {
 
 /// World tool pose at `q` (rad).
 #[inline]
+#[track_caller]
 pub fn fk(robot: &Robot, q: &[f64]) -> Frame {
+    assert_size(robot, q, "kinematics::fk");
     forward(robot, q).tool
 }
 
 /// World frames of the links (where the inertials are expressed) at `q` (rad).
+#[track_caller]
 pub fn link_frames(robot: &Robot, q: &[f64]) -> [Frame; MAX_JOINTS] {
+    assert_size(robot, q, "kinematics::link_frames");
     let d = forward(robot, q);
     let mut out = [Frame::identity(); MAX_JOINTS];
     for (i, j) in robot.joints.iter().enumerate() {
@@ -76,7 +128,9 @@ pub fn link_frames(robot: &Robot, q: &[f64]) -> [Frame; MAX_JOINTS] {
 }
 
 /// Task coordinates of a configuration: the tool position (m) for position tasks.
+#[track_caller]
 pub fn tool_point(robot: &Robot, q: &[f64]) -> Vector3<f64> {
+    assert_size(robot, q, "kinematics::tool_point");
     fk(robot, q).pos
 }
 
@@ -96,7 +150,9 @@ pub fn jacobian_from(d: &KinData) -> Matrix6<f64> {
 }
 
 /// Geometric Jacobian at the tool point at `q` (rad); see [`jacobian_from`].
+#[track_caller]
 pub fn jacobian(robot: &Robot, q: &[f64]) -> Matrix6<f64> {
+    assert_size(robot, q, "kinematics::jacobian");
     jacobian_from(&forward(robot, q))
 }
 
@@ -154,7 +210,9 @@ pub fn det6(m: &Matrix6<f64>) -> f64 {
 
 /// `det J` at `q`: of `Jv` (3x3, m^3) for position tasks, of `J` (6x6, m^3) for pose tasks.
 #[inline]
+#[track_caller]
 pub fn det_j(robot: &Robot, q: &[f64]) -> f64 {
+    assert_size(robot, q, "kinematics::det_j");
     det_of(robot.task, &jacobian(robot, q))
 }
 
@@ -169,13 +227,17 @@ pub fn det_scale(robot: &Robot) -> f64 {
 
 /// The signed scaled determinant `det(D J)` (dimensionless for pose tasks, m^3 for position).
 #[inline]
+#[track_caller]
 pub fn scaled_det(robot: &Robot, q: &[f64]) -> f64 {
+    assert_size(robot, q, "kinematics::scaled_det");
     det_j(robot, q) * det_scale(robot)
 }
 
 /// Manipulability `mu = |det(D J)|` (paper eq. 6).
 #[inline]
+#[track_caller]
 pub fn manipulability(robot: &Robot, q: &[f64]) -> f64 {
+    assert_size(robot, q, "kinematics::manipulability");
     scaled_det(robot, q).abs()
 }
 
@@ -193,12 +255,33 @@ pub struct KinEval {
 }
 
 /// FK, Jacobian, `det J` and `mu` in one pass.
+///
+/// # Panics
+/// When `q` has fewer than `robot.dof()` entries; [`try_evaluate`] returns an error instead.
 #[inline]
+#[track_caller]
 pub fn evaluate(robot: &Robot, q: &[f64]) -> KinEval {
+    assert_size(robot, q, "kinematics::evaluate");
     let d = forward(robot, q);
     let jm = jacobian_from(&d);
     let det = det_of(robot.task, &jm);
     KinEval { tool: d.tool, jacobian: jm, det_j: det, mu: (det * det_scale(robot)).abs() }
+}
+
+/// [`evaluate`] for untrusted input.
+///
+/// # Errors
+/// [`SizeError`] when `q` does not have exactly `robot.dof()` entries.
+///
+/// # Example
+/// ```
+/// let crx = cuspidal::robot::bundled("crx10ial").unwrap();
+/// let e = cuspidal::kinematics::try_evaluate(&crx, &[0.1, 0.2, 0.3]).unwrap_err();
+/// assert_eq!((e.dof, e.got), (6, 3));
+/// ```
+pub fn try_evaluate(robot: &Robot, q: &[f64]) -> Result<KinEval, SizeError> {
+    check_configuration(robot, q, "q")?;
+    Ok(evaluate(robot, q))
 }
 
 /// Derivative of the Jacobian columns with respect to `q_i`, from a forward-kinematics result.
@@ -257,7 +340,9 @@ fn adjugate6(m: &Matrix6<f64>) -> Matrix6<f64> {
 
 /// `det J` and its gradient with respect to `q` (per rad), from
 /// `d det J / dq_i = tr(adj(J) dJ/dq_i)`, valid at singularities.
+#[track_caller]
 pub fn det_j_gradient(robot: &Robot, q: &[f64]) -> (f64, [f64; MAX_JOINTS]) {
+    assert_size(robot, q, "kinematics::det_j_gradient");
     let d = forward(robot, q);
     let jm = jacobian_from(&d);
     let mut g = [0.0; MAX_JOINTS];
@@ -298,7 +383,9 @@ pub fn det_j_gradient(robot: &Robot, q: &[f64]) -> (f64, [f64; MAX_JOINTS]) {
 }
 
 /// `det(D J)` and its gradient (see [`det_j_gradient`] and [`scaled_det`]).
+#[track_caller]
 pub fn scaled_det_gradient(robot: &Robot, q: &[f64]) -> (f64, [f64; MAX_JOINTS]) {
+    assert_size(robot, q, "kinematics::scaled_det_gradient");
     let (det, mut g) = det_j_gradient(robot, q);
     let s = det_scale(robot);
     for gi in g.iter_mut() {
