@@ -369,3 +369,81 @@ fn roadmap_joins_iks_of_one_aspect() {
     let p = m.path(&neg[0].q, &pos[0].q, &PathSettings::default()).unwrap();
     assert!(!p.connected());
 }
+
+/// Issue 15 item 12: a grid above `max_nodes` is refused before allocating, with its shape, the
+/// memory estimate and the settings to change; `max_nodes` itself is bounded.
+#[test]
+fn oversized_grids_are_refused_with_an_estimate() {
+    let crx = robot::bundled("crx10ial").unwrap();
+    let t0 = std::time::Instant::now();
+    let s = AspectSettings { domain: Domain::Torus, resolution: vec![215], ..AspectSettings::default() };
+    let Err(e) = GridMap::build(&crx, &s) else { panic!("a 215^4 grid was built") };
+    let msg = e.to_string();
+    assert!(matches!(e, cuspidal::aspects::AspectError::TooLarge { .. }), "{msg}");
+    assert!(msg.contains("215 x 215 x 215 x 215") && msg.contains("GB"), "{msg}");
+    assert!(msg.contains("--resolution") && msg.contains("max_nodes"), "{msg}");
+    assert!(t0.elapsed().as_secs_f64() < 5.0);
+    // max_nodes = 2^31 (a ~27 GB 6R grid) is not a valid setting
+    let big = AspectSettings { max_nodes: 1 << 31, ..AspectSettings::default() };
+    let e = big.validate(4).unwrap_err().to_string();
+    assert!(e.contains("max_nodes") && e.contains("GB"), "{e}");
+    AspectSettings { max_nodes: cuspidal::aspects::MAX_GRID_NODES, ..AspectSettings::default() }.validate(4).unwrap();
+    // the default max_nodes keeps the defaults and the certified CRX map at resolution 16
+    assert!(AspectSettings::default().max_nodes >= 1 << 28);
+}
+
+/// Issue 15 item 12: roadmap sizes are bounded (`--samples 100000000` used 3.7 GB).
+#[test]
+fn roadmap_sizes_are_bounded() {
+    let s = AspectSettings { sampler: Sampler::Roadmap, roadmap_samples: 100_000_000, ..AspectSettings::default() };
+    let e = s.validate(6).unwrap_err().to_string();
+    assert!(e.contains("roadmap_samples") && e.contains("--samples") && e.contains("GB"), "{e}");
+    let s = AspectSettings { sampler: Sampler::Roadmap, roadmap_k: 100_000, ..AspectSettings::default() };
+    assert!(s.validate(6).unwrap_err().to_string().contains("roadmap_k"));
+    let ok = AspectSettings {
+        sampler: Sampler::Roadmap,
+        roadmap_samples: cuspidal::aspects::MAX_ROADMAP_SAMPLES,
+        ..AspectSettings::default()
+    };
+    ok.validate(6).unwrap();
+    let t0 = std::time::Instant::now();
+    let (code, _, err) = crate::common::run_cli(&["aspects", "orth3r", "--roadmap", "--samples", "100000000"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("roadmap_samples"), "{err}");
+    assert!(t0.elapsed().as_secs_f64() < 10.0);
+}
+
+/// Issue 15 item 18 / issue 14 item 6: the workspace section of a robot that is not a 3R
+/// position robot says so (it said "grid too large ... 68719476736 nodes"); issue 15 item 12:
+/// `--width` is bounded (20000 aborted), `--width 0` is refused (it was ignored).
+#[test]
+fn workspace_section_checks_the_robot_and_its_sizes_first() {
+    use cuspidal::aspects::workspace;
+    for name in ["ur10", "crx10ial"] {
+        let r = robot::bundled(name).unwrap();
+        let e = workspace::check_robot(&r).unwrap_err().to_string();
+        assert!(e.contains("needs a 3R position robot") && e.contains("pose task"), "{e}");
+        let e = workspace::workspace_section(&r, None, 64, 100).unwrap_err().to_string();
+        assert!(e.contains("needs a 3R position robot"), "{e}");
+        let png = std::env::temp_dir().join(format!("cuspidal_ws_{name}_{}.png", std::process::id()));
+        let (code, _, err) = crate::common::run_cli(&["workspace", name, "--png", png.to_str().unwrap()]);
+        assert_eq!(code, 2, "{err}");
+        assert!(err.contains("needs a 3R position robot") && !err.contains("too large"), "{err}");
+    }
+    let r = robot::bundled("orth3r").unwrap();
+    workspace::check_robot(&r).unwrap();
+    for w in [0, 20000] {
+        let e = workspace::check_sizes(256, w).unwrap_err().to_string();
+        assert!(e.contains("width"), "{e}");
+        let png = std::env::temp_dir().join(format!("cuspidal_ws_w{w}_{}.png", std::process::id()));
+        let (code, _, err) =
+            crate::common::run_cli(&["workspace", "orth3r", "--png", png.to_str().unwrap(), "--width", &w.to_string()]);
+        assert_eq!(code, 2, "{err}");
+        assert!(err.contains("width"), "{err}");
+    }
+    assert!(workspace::check_sizes(100_000, 700).unwrap_err().to_string().contains("resolution"));
+    // the section's buffers are estimated before they are allocated
+    assert!(workspace::section_bytes(8192, 8192, 32, 4, 512) > workspace::MAX_SECTION_BYTES);
+    let sec = workspace::workspace_section(&r, None, 32, 64).unwrap();
+    assert_eq!(sec.nx, 64);
+}

@@ -695,3 +695,43 @@ fn forward_dynamics_inverts_inverse_dynamics() {
         }
     }
 }
+
+/// Issue 14 item 8: the dynamics entry points with a short slice fail with a message naming
+/// the slice and both sizes (release builds included), and the checked forms return a typed
+/// error.
+#[test]
+fn short_slices_are_typed_errors_or_clear_panics() {
+    use cuspidal::dynamics::{check_sizes, try_inverse_dynamics};
+    let r = robot::bundled("ur10").unwrap();
+    let (z6, z3) = ([0.0; 6], [0.0; 3]);
+    let e = try_inverse_dynamics(&r, &z6, &z3, &z6).unwrap_err();
+    assert_eq!((e.what, e.dof, e.got), ("qd", 6, 3));
+    assert!(check_sizes(&r, &z3, &z6, &z6).unwrap_err().to_string().contains("robot `"));
+    assert!(try_inverse_dynamics(&r, &z6, &z6, &z6).is_ok());
+    type F = fn(&Robot, &[f64], &[f64]);
+    let entries: [(&str, &str, F); 6] = [
+        ("inverse_dynamics", "`qdd`", |r, a, b| {
+            let _ = inverse_dynamics(r, a, a, b);
+        }),
+        ("inverse_dynamics_derivatives", "`qdd`", |r, a, b| {
+            let _ = inverse_dynamics_derivatives(r, a, a, b);
+        }),
+        ("mass_matrix", "`q`", |r, _, b| {
+            let _ = mass_matrix(r, b);
+        }),
+        ("gravity_torques", "`q`", |r, _, b| {
+            let _ = gravity_torques(r, b);
+        }),
+        ("friction_torques", "`qd`", |r, _, b| {
+            let _ = friction_torques(r, b);
+        }),
+        ("forward_dynamics", "`tau`", |r, a, b| {
+            let _ = forward_dynamics(r, a, a, b);
+        }),
+    ];
+    for (name, what, f) in entries {
+        let err = std::panic::catch_unwind(|| f(&r, &z6, &z3)).unwrap_err();
+        let msg = err.downcast_ref::<String>().cloned().unwrap_or_default();
+        assert!(msg.contains(name) && msg.contains(what) && msg.contains("3 values"), "{name}: {msg}");
+    }
+}

@@ -848,3 +848,91 @@ fn cli_ik_pose_forms_agree() {
     assert!(counts.iter().all(|c| *c == counts[0]), "{counts:?}");
     let _ = wrap_to_pi(0.0);
 }
+
+/// orth3r with every joint limited to +-1000 rad: about 318 values per joint, 3.2e7 copies per
+/// solution (issue 15 item 12: the enumeration used 3.4 GB and aborted).
+fn wide_limits_orth3r() -> Robot {
+    let mut r = bundled("orth3r").unwrap();
+    for j in r.joints.iter_mut() {
+        j.limits.q_min = -1000.0;
+        j.limits.q_max = 1000.0;
+        j.limits.continuous = false;
+    }
+    r
+}
+
+#[test]
+fn copies_beyond_max_copies_are_refused_before_enumerating() {
+    let r = wide_limits_orth3r();
+    let t = Target::from_q(&r, &ORTH3R_4);
+    let s = IkSettings::default();
+    let res = ik::solve(&r, &t, &s).unwrap();
+    assert_eq!(res.solutions.len(), 4);
+    let t0 = std::time::Instant::now();
+    let count = ik::count_copies(&r, &res.solutions);
+    assert!(count > 4 * 300u128.pow(3), "{count}");
+    match ik::try_with_copies(&r, &res.solutions, &s) {
+        Err(ik::IkError::TooManyCopies { count: c, max, .. }) => {
+            assert_eq!((c, max), (count, ik::DEFAULT_MAX_COPIES));
+        }
+        other => panic!("expected TooManyCopies, got {other:?}"),
+    }
+    let msg = ik::try_with_copies(&r, &res.solutions, &s).unwrap_err().to_string();
+    assert!(msg.contains("max_copies") && msg.contains("MB") && msg.contains("--no-copies"), "{msg}");
+    // the infallible form stays bounded: the solutions only
+    assert_eq!(ik::with_copies(&r, &res.solutions).len(), 4);
+    // the candidate sets propagate the error
+    assert!(matches!(ik::candidates_q0(&r, &ORTH3R_4, &t), Err(ik::IkError::TooManyCopies { .. })));
+    assert!(matches!(ik::candidate_pairs(&r, &t, &t), Err(ik::IkError::TooManyCopies { .. })));
+    assert!(t0.elapsed().as_secs_f64() < 5.0, "{:?}", t0.elapsed());
+    // max_copies = 0 is invalid
+    let zero = IkSettings { max_copies: 0, ..IkSettings::default() };
+    assert!(matches!(ik::try_with_copies(&r, &res.solutions, &zero), Err(ik::IkError::Settings(_))));
+}
+
+#[test]
+fn count_copies_matches_the_enumeration() {
+    // bundled limits (+-2 pi on orth3r: 8 values per solution), and narrow / shifted limits
+    let mut r = bundled("orth3r").unwrap();
+    let t = Target::from_q(&r, &ORTH3R_4);
+    let res = ik::solve(&r, &t, &IkSettings::default()).unwrap();
+    for (lo, hi) in [(-2.0 * PI, 2.0 * PI), (0.82, 5.46), (-7.0, 1.0), (-0.1, 0.1)] {
+        r.joints[1].limits.q_min = lo;
+        r.joints[1].limits.q_max = hi;
+        let all = ik::try_with_copies(&r, &res.solutions, &IkSettings::default()).unwrap();
+        assert_eq!(ik::count_copies(&r, &res.solutions), all.len() as u128, "limits [{lo}, {hi}]");
+    }
+}
+
+#[test]
+fn cli_ik_too_many_copies_is_exit_2_naming_the_setting() {
+    let dir = std::env::temp_dir().join(format!("cuspidal_ik_copies_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let f = dir.join("wide.toml");
+    std::fs::write(&f, crate::common::to_mdh_toml(&wide_limits_orth3r())).unwrap();
+    let q = csv(&ORTH3R_4);
+    let (code, out, err) = run_cli(&["ik", f.to_str().unwrap(), "--from-q", &q]);
+    if err.contains("q_min") || err.contains("q_max") {
+        // a loader that refuses +-1000 rad limits is also a fix at the root
+        assert_eq!(code, 2, "{err}");
+        return;
+    }
+    assert_eq!(code, 2, "{out}{err}");
+    assert!(err.contains("max_copies") && err.contains("--no-copies"), "{err}");
+    let (code, _, err) = run_cli(&["ik", f.to_str().unwrap(), "--from-q", &q, "--no-copies"]);
+    assert_eq!(code, 0, "{err}");
+}
+
+#[test]
+fn ik_entry_points_check_configuration_sizes() {
+    let crx = bundled("crx10ial").unwrap();
+    assert!(matches!(
+        Target::try_from_q(&crx, &[0.1, 0.2, 0.3]),
+        Err(ik::IkError::SizeMismatch { dof: 6, got: 3, .. })
+    ));
+    assert!(matches!(Target::try_from_q(&crx, &[f64::NAN; 6]), Err(ik::IkError::NonFinite { .. })));
+    assert!(Target::try_from_q(&crx, &[0.1; 6]).is_ok());
+    let e = std::panic::catch_unwind(|| Target::from_q(&crx, &[0.1, 0.2, 0.3])).unwrap_err();
+    let msg = e.downcast_ref::<String>().cloned().unwrap_or_default();
+    assert!(msg.contains("3 values") && msg.contains("6 joints"), "{msg}");
+}

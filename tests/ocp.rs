@@ -395,3 +395,69 @@ fn plan_reuses_2pi_copies_and_prunes_by_the_lower_bound() {
     assert_eq!(p2.result.status, OcpStatus::Pruned);
     assert_eq!(rep.solved, 1);
 }
+
+/// Issue 14 item 6: a pair whose det J signs differ is infeasible before any solve, with both
+/// values and a plain-language reason (it was `boundary Singularity at node 50 (joint None)`).
+#[test]
+fn opposite_det_signs_are_infeasible_before_any_solve() {
+    let r = robot::load("nonorth3r").unwrap();
+    let (q0, qt) = ([0.62753, 1.01262, 2.60279], [2.935, 2.483, 0.668]);
+    let (d0, dt) = (cuspidal::kinematics::det_j(&r, &q0), cuspidal::kinematics::det_j(&r, &qt));
+    assert!(d0 * dt < 0.0, "fixture: {d0} {dt}");
+    let res = ocp::solve_pair(&r, &q0, &qt, Connection::Straight, &OcpSettings::default()).unwrap();
+    assert_eq!(res.status, OcpStatus::Infeasible);
+    assert_eq!(res.iterations, 0);
+    assert!(res.trajectory.is_none());
+    assert_eq!(res.reason, Some(ocp::Infeasibility::OppositeDetSigns { det_q0: d0, det_qt: dt }));
+    let text = res.reason.as_ref().unwrap().to_string();
+    assert!(text.contains("opposite det J signs") && text.contains("no singularity-free motion"), "{text}");
+    assert!(text.contains(&format!("{d0:.4e}")) && text.contains(&format!("{dt:.4e}")), "{text}");
+    assert_eq!(ocp::pair_infeasibility(&r, &q0, &qt).unwrap(), res.reason);
+    // the JSON report carries it typed
+    let v = serde_json::to_value(&res).unwrap();
+    assert_eq!(v["reason"]["kind"], "opposite_det_signs");
+    // same signs: no reason
+    assert_eq!(ocp::pair_infeasibility(&r, &q0, &q0).unwrap(), None);
+    assert!(matches!(ocp::pair_infeasibility(&r, &q0[..2], &qt), Err(ocp::OcpError::Size { .. })));
+}
+
+/// Every violation prints in plain language (Display), the joint named 1-based, no `None`.
+#[test]
+fn violations_display_in_plain_language() {
+    let b = ocp::BoundaryViolation { family: Family::Singularity, node: 50, joint: None, amount: 0.1502, pair: None };
+    assert_eq!(b.to_string(), "at qT (node 50): s det(D J) is below eps by 1.502e-1");
+    let t = ocp::BoundaryViolation { family: Family::Torque, node: 0, joint: Some(1), amount: 3.1, pair: None };
+    assert_eq!(t.to_string(), "at q0 (node 0): the torque of joint 2 at rest exceeds its limit by 3.100e0 N m");
+    let c = ocp::BoundaryViolation {
+        family: Family::Collision,
+        node: 0,
+        joint: None,
+        amount: 0.002,
+        pair: Some("link 1 capsule 0 / obstacle `ball`".into()),
+    };
+    assert!(c.to_string().contains("link 1 capsule 0 / obstacle `ball` is closer"), "{c}");
+    let v = ocp::Violated { family: Family::Torque, max_violation: 0.012, rows: 3, nodes: vec![4, 5, 6], pairs: vec![] };
+    assert_eq!(v.to_string(), "torque limit: 3 rows violated (max 1.200e-2) at nodes/intervals [4, 5, 6]");
+    for s in [b.to_string(), t.to_string(), c.to_string(), v.to_string()] {
+        assert!(!s.contains("None") && !s.contains("Some(") && !s.contains("Singularity"), "{s}");
+    }
+}
+
+/// Issue 15 item 12: `nodes` and the verification samples have upper limits, checked by the
+/// settings validation with the estimate and the flag (`--nodes 100000000` allocated first).
+#[test]
+fn ocp_sizes_have_upper_limits() {
+    let s = OcpSettings { nodes: 100_000_000, ..OcpSettings::default() };
+    let e = s.validate().unwrap_err();
+    assert!(matches!(e, ocp::SettingsError::TooLarge { field: "nodes", .. }), "{e}");
+    assert!(e.to_string().contains("--nodes"), "{e}");
+    OcpSettings { nodes: ocp::MAX_NODES, ..OcpSettings::default() }.validate().unwrap();
+    let s = OcpSettings { verify_substeps: 10_000_000, ..OcpSettings::default() };
+    assert!(matches!(s.validate(), Err(ocp::SettingsError::TooLarge { field: "verify_substeps", .. })));
+    let t0 = std::time::Instant::now();
+    let (code, _, err) =
+        crate::common::run_cli(&["plan", "pair", "orth3r", "--q0", "0,-1,1", "--qT", "0.5,-0.8,1.3", "--nodes", "100000000"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("nodes") && err.contains("2000"), "{err}");
+    assert!(t0.elapsed().as_secs_f64() < 10.0);
+}

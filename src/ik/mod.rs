@@ -440,7 +440,7 @@ fn joint_copy_count(robot: &Robot, i: usize, q: f64) -> u128 {
         return 0;
     }
     // the ends may fall outside by rounding; check them as joint_copies does
-    let mut n = (hi - lo) as u128 + 1;
+    let mut n = ((hi - lo) as u128).saturating_add(1);
     if !l.contains(q + two_pi * lo) {
         n -= 1;
     }

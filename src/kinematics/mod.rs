@@ -436,6 +436,59 @@ mod tests {
     }
 
     #[test]
+    fn wrong_sizes_are_typed_errors_or_clear_panics() {
+        // issue 14 item 8: evaluate(&crx, &[three values]) panicked with index out of bounds
+        let crx = bundled("crx10ial").unwrap();
+        let e = try_evaluate(&crx, &[0.1, 0.2, 0.3]).unwrap_err();
+        assert_eq!((e.dof, e.got, e.what), (6, 3, "q"));
+        assert!(e.to_string().contains("3 values") && e.to_string().contains("6 joints"), "{e}");
+        assert!(try_evaluate(&crx, &[0.1; 7]).is_err());
+        assert!(try_evaluate(&crx, &[0.1; 6]).is_ok());
+        assert!(check_configuration(&crx, &[0.0; 6], "q").is_ok());
+        type F = fn(&Robot, &[f64]);
+        let entries: [(&str, F); 10] = [
+            ("evaluate", |r, q| {
+                let _ = evaluate(r, q);
+            }),
+            ("forward", |r, q| {
+                let _ = forward(r, q);
+            }),
+            ("fk", |r, q| {
+                let _ = fk(r, q);
+            }),
+            ("link_frames", |r, q| {
+                let _ = link_frames(r, q);
+            }),
+            ("tool_point", |r, q| {
+                let _ = tool_point(r, q);
+            }),
+            ("jacobian", |r, q| {
+                let _ = jacobian(r, q);
+            }),
+            ("det_j", |r, q| {
+                let _ = det_j(r, q);
+            }),
+            ("scaled_det", |r, q| {
+                let _ = scaled_det(r, q);
+            }),
+            ("manipulability", |r, q| {
+                let _ = manipulability(r, q);
+            }),
+            ("det_j_gradient", |r, q| {
+                let _ = det_j_gradient(r, q);
+            }),
+        ];
+        for (name, f) in entries {
+            let err = std::panic::catch_unwind(|| f(&crx, &[0.1, 0.2, 0.3])).unwrap_err();
+            let msg = err.downcast_ref::<String>().cloned().unwrap_or_default();
+            assert!(
+                msg.contains("configuration has 3 values") && msg.contains("6 joints"),
+                "{name}: {msg}"
+            );
+        }
+    }
+
+    #[test]
     fn det6_matches_lu() {
         use rand::{Rng, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);

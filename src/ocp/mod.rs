@@ -35,7 +35,7 @@ pub mod sqp;
 pub mod transcription;
 pub mod verify;
 
-pub use settings::{OcpSettings, SettingsError};
+pub use settings::{OcpSettings, SettingsError, MAX_NODES, MAX_VERIFY_SAMPLES};
 pub use sqp::{SqpStatus, Violated};
 pub use transcription::{BoundaryViolation, CollisionRows, Family, Problem};
 
@@ -96,6 +96,54 @@ pub enum Connection<'p> {
     Straight,
     /// The aspect map says the pair lies in different components: nothing is solved.
     NotConnected,
+}
+
+/// Why a pair is infeasible, found before any solve.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum Infeasibility {
+    /// `det J(q0)` and `det J(qT)` have opposite signs: `det J` is continuous, so every motion
+    /// from `q0` to `qT` crosses `det J = 0` and no singularity-free motion exists (for any
+    /// `eps`, any duration, any path).
+    OppositeDetSigns {
+        /// `det J(q0)` (m^3; `Jv` for position tasks, the 6x6 `J` for pose tasks).
+        det_q0: f64,
+        /// `det J(qT)` (same units).
+        det_qt: f64,
+    },
+}
+
+impl std::fmt::Display for Infeasibility {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Infeasibility::OppositeDetSigns { det_q0, det_qt } => write!(
+                f,
+                "q0 and qT have opposite det J signs (det J(q0) = {det_q0:.4e}, det J(qT) = {det_qt:.4e}): every motion between them crosses a singularity, so no singularity-free motion exists"
+            ),
+        }
+    }
+}
+
+/// The [`Infeasibility`] of a pair that no solve can change, if any.
+///
+/// # Errors
+/// [`OcpError::Size`] / [`OcpError::NotFinite`] for a bad configuration.
+pub fn pair_infeasibility(
+    robot: &crate::robot::Robot,
+    q0: &[f64],
+    qt: &[f64],
+) -> Result<Option<Infeasibility>, OcpError> {
+    for (q, what) in [(q0, "q0"), (qt, "qT")] {
+        if q.len() != robot.dof() {
+            return Err(OcpError::Size { what, expected: robot.dof(), got: q.len() });
+        }
+        if let Some(index) = q.iter().position(|v| !v.is_finite()) {
+            return Err(OcpError::NotFinite { what, index });
+        }
+    }
+    let (det_q0, det_qt) = (crate::kinematics::det_j(robot, q0), crate::kinematics::det_j(robot, qt));
+    Ok((det_q0 * det_qt < 0.0).then_some(Infeasibility::OppositeDetSigns { det_q0, det_qt }))
 }
 
 /// Final status of one OCP.
@@ -161,6 +209,10 @@ pub struct OcpResult {
     pub violated: Vec<Violated>,
     /// Violated constraints at the boundary nodes (constants of the problem).
     pub boundary: Vec<BoundaryViolation>,
+    /// For `infeasible` found before any solve: why, in plain language through `Display`
+    /// (e.g. q0 and qT with opposite det J signs).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reason: Option<Infeasibility>,
     /// Dense verification of the final iterate (present whenever a trajectory exists).
     pub verification: Option<Verification>,
     /// The trajectory (final iterate).
@@ -197,6 +249,7 @@ impl OcpResult {
             max_violation: None,
             violated: Vec::new(),
             boundary: Vec::new(),
+            reason: None,
             verification: None,
             trajectory: None,
             qp_solver_reused: true,
@@ -271,7 +324,8 @@ pub fn build_with_collision<'a>(
 ///
 /// # Returns
 /// An [`OcpResult`]: `not_connected` without solving for [`Connection::NotConnected`];
-/// `infeasible` without solving when a boundary node violates its torque or singularity
+/// `infeasible` without solving when `det J(q0)` and `det J(qT)` have opposite signs (then
+/// `reason` is [`Infeasibility::OppositeDetSigns`] with both values), or when a boundary node violates its torque or singularity
 /// constraint (then `boundary` says which), or when the SQP ends at a local minimiser of the
 /// violation (then `violated` lists families and nodes); `optimal` only when the dense
 /// verification passes, else `verification_failed`.
@@ -319,6 +373,12 @@ pub fn solve_pair_with_collision(
         Connection::Straight => None,
     };
     let t0 = Instant::now();
+    if let Some(why) = pair_infeasibility(robot, q0, qt)? {
+        let mut r = OcpResult::empty(OcpStatus::Infeasible);
+        r.reason = Some(why);
+        r.solve_ms = t0.elapsed().as_secs_f64() * 1e3;
+        return Ok(r);
+    }
     let Some(model) = cm else { return Ok(solve_built(robot, q0, qt, path, s, None, t0)) };
     if !s.collision_prune {
         return Ok(solve_built(robot, q0, qt, path, s, Some(model), t0));
@@ -513,6 +573,7 @@ fn solve_built(
         max_violation: Some(out.max_violation),
         violated: out.violated,
         boundary,
+        reason: None,
         verification: Some(ver),
         trajectory: Some(traj),
         qp_solver_reused: out.solver_reused,

@@ -17,10 +17,36 @@ pub enum SettingsError {
         /// What is required.
         reason: &'static str,
     },
+    /// A size is above its limit (a memory and time guard, checked before anything is built).
+    #[error("OCP settings: `{field}` = {value} is above its limit {max} ({estimate}); lower it{flag}")]
+    TooLarge {
+        /// Field name as in the TOML file.
+        field: &'static str,
+        /// The offending value.
+        value: f64,
+        /// The limit.
+        max: f64,
+        /// What the value would cost.
+        estimate: String,
+        /// The CLI flag, e.g. ` (CLI --nodes)`, or empty.
+        flag: &'static str,
+    },
     /// The TOML text does not parse or has unknown keys.
     #[error("OCP settings: {0}")]
     Parse(String),
 }
+
+/// Largest [`OcpSettings::nodes`]: the QP has about `4 n N` variables and `200 n N` Jacobian
+/// entries (N = 2000, 6 joints: 48 000 variables, about 30 MB of QP data with the factorisation),
+/// while the paper's examples use N = 50.
+pub const MAX_NODES: usize = 2000;
+
+/// Largest number of verification samples `nodes * verify_substeps` (each keeps `q, qd, qdd,
+/// jerk, tau`: about [`SAMPLE_BYTES`] bytes; 10^6 samples are about 0.3 GB).
+pub const MAX_VERIFY_SAMPLES: usize = 1_000_000;
+
+/// Approximate memory of one verification sample of a 6R (bytes).
+pub const SAMPLE_BYTES: usize = 300;
 
 /// All settings of one OCP solve (paper eq. 7), with documented defaults.
 ///
@@ -30,7 +56,8 @@ pub enum SettingsError {
 #[serde(default, deny_unknown_fields)]
 pub struct OcpSettings {
     // --- transcription ---
-    /// Number of shooting intervals N (the jerk is constant on each). Default 50.
+    /// Number of shooting intervals N (the jerk is constant on each). Default 50; at most
+    /// [`MAX_NODES`].
     pub nodes: usize,
     /// Jerk regularisation weight `k_j` (s^5 / rad^2) in `T + k_j * h * sum_k |u_k|^2`.
     /// Default 1e-6: with 3 joints at a jerk of 100 rad/s^3 the term is 3 % of `T`, small enough
@@ -190,7 +217,8 @@ pub struct OcpSettings {
     /// Print one line per SQP iteration to stderr. Default false.
     pub verbose: bool,
     // --- verification ---
-    /// Substeps per interval of the dense re-integration (at least 20). Default 40.
+    /// Substeps per interval of the dense re-integration (at least 20). Default 40; at most
+    /// [`MAX_VERIFY_SAMPLES`] samples in all (`nodes * verify_substeps`).
     pub verify_substeps: usize,
     /// Re-solves after an `optimal` SQP whose verification fails only between the nodes (the
     /// position, velocity and torque limits, which the transcription imposes at the nodes,
@@ -293,6 +321,18 @@ impl OcpSettings {
         if self.nodes < 2 {
             return bad("nodes", self.nodes as f64, "must be at least 2");
         }
+        if self.nodes > MAX_NODES {
+            return Err(SettingsError::TooLarge {
+                field: "nodes",
+                value: self.nodes as f64,
+                max: MAX_NODES as f64,
+                estimate: format!(
+                    "{} QP variables for a 6R, the paper uses 50",
+                    4 * 6 * self.nodes as u128 + 1
+                ),
+                flag: " (CLI --nodes)",
+            });
+        }
         if !(self.k_jerk >= 0.0 && self.k_jerk.is_finite()) {
             return bad("k_jerk", self.k_jerk, "must be >= 0 and finite");
         }
@@ -365,6 +405,20 @@ impl OcpSettings {
         }
         if self.verify_substeps < 20 {
             return bad("verify_substeps", self.verify_substeps as f64, "must be at least 20");
+        }
+        let samples = self.nodes as u128 * self.verify_substeps as u128;
+        if samples > MAX_VERIFY_SAMPLES as u128 {
+            return Err(SettingsError::TooLarge {
+                field: "verify_substeps",
+                value: self.verify_substeps as f64,
+                max: (MAX_VERIFY_SAMPLES / self.nodes) as f64,
+                estimate: format!(
+                    "{samples} verification samples at nodes = {}, about {} MB",
+                    self.nodes,
+                    samples * SAMPLE_BYTES as u128 / 1_000_000
+                ),
+                flag: "",
+            });
         }
         if !(self.verify_tol_rel >= 0.0 && self.verify_tol_rel.is_finite()) {
             return bad("verify_tol_rel", self.verify_tol_rel, "must be >= 0 and finite");

@@ -85,6 +85,26 @@ pub struct Violated {
     pub pairs: Vec<String>,
 }
 
+impl std::fmt::Display for Violated {
+    /// One plain-language line, e.g. `torque limit: 3 rows violated (max 1.200e-2) at nodes
+    /// [4, 5, 6]`, with the blocking pairs of the collision family.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let at = match self.family {
+            Family::Dynamics => "intervals",
+            _ => "nodes/intervals",
+        };
+        write!(
+            f,
+            "{}: {} rows violated (max {:.3e}) at {at} {:?}",
+            self.family, self.rows, self.max_violation, self.nodes
+        )?;
+        if !self.pairs.is_empty() {
+            write!(f, "; blocking pairs: {}", self.pairs.join("; "))?;
+        }
+        Ok(())
+    }
+}
+
 /// Result of [`solve`].
 #[derive(Clone, Debug)]
 pub struct SqpOutcome {

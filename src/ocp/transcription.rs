@@ -71,6 +71,19 @@ pub enum Family {
     Collision,
 }
 
+impl std::fmt::Display for Family {
+    /// Plain-language name: `dynamics`, `torque limit`, `singularity (s det(D J) >= eps)`,
+    /// `collision distance`.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Family::Dynamics => "dynamics",
+            Family::Torque => "torque limit",
+            Family::Singularity => "singularity (s det(D J) >= eps)",
+            Family::Collision => "collision distance",
+        })
+    }
+}
+
 /// The collision constraint family of a [`Problem`]: for every collision pair of `model` and
 /// every constrained point (the interior nodes, then with `interior` the singularity interior
 /// points of every interval), the row `min(d(q), activation) - d_min >= 0` (m) with the signed
@@ -198,6 +211,34 @@ pub struct BoundaryViolation {
     /// The collision pair, e.g. ``link 1 capsule 0 / obstacle `ball` `` (collision only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub pair: Option<String>,
+}
+
+impl std::fmt::Display for BoundaryViolation {
+    /// One plain-language sentence, e.g. `at qT (node 50): s det(D J) is below eps by 1.502e-1`
+    /// or `at q0 (node 0): the torque of joint 2 at rest exceeds its limit by 3.100e0 N m`
+    /// (joints 1-based).
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let at = if self.node == 0 { "q0" } else { "qT" };
+        write!(f, "at {at} (node {}): ", self.node)?;
+        match self.family {
+            Family::Torque => match self.joint {
+                Some(j) => write!(f, "the torque of joint {} at rest exceeds its limit by {:.3e} N m", j + 1, self.amount),
+                None => write!(f, "a torque at rest exceeds its limit by {:.3e} N m", self.amount),
+            },
+            Family::Singularity => write!(f, "s det(D J) is below eps by {:.3e}", self.amount),
+            Family::Collision => write!(
+                f,
+                "{} is closer than the minimum distance by {:.3e} m",
+                self.pair.as_deref().unwrap_or("a collision pair"),
+                self.amount
+            ),
+            Family::Dynamics => write!(f, "the dynamics are violated by {:.3e}", self.amount),
+        }?;
+        if let (Some(j), false) = (self.joint, self.family == Family::Torque) {
+            write!(f, " (joint {})", j + 1)?;
+        }
+        Ok(())
+    }
 }
 
 impl<'a> Problem<'a> {
