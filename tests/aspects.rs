@@ -447,3 +447,11 @@ fn workspace_section_checks_the_robot_and_its_sizes_first() {
     let sec = workspace::workspace_section(&r, None, 32, 64).unwrap();
     assert_eq!(sec.nx, 64);
 }
+
+/// Issue 15 item 18: a `--q0` of the wrong length is reported as `--q0` (it said `--q`).
+#[test]
+fn connect_names_the_q0_flag() {
+    let (code, _, err) = crate::common::run_cli(&["connect", "orth3r", "--q0", "1,2", "--same-pose"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("--q0:") && err.contains("got 2 values"), "{err}");
+}

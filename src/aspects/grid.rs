@@ -130,9 +130,10 @@ pub struct GridMap {
     stats: MapStats,
 }
 
-/// Bytes per node of a grid build, without the union-find offsets: the label (1), the
-/// union-find parent (4) and the component id (4).
-pub const BUILD_BYTES_PER_NODE: u128 = 9;
+/// Bytes per node of a grid build, without the union-find offsets: the label (1) and the
+/// union-find parent, later the component id (4). Measured: `peak_build_bytes` of the CRX at
+/// resolution 40 is 5 bytes per node on the joint-limit box, 13 on the torus (4 periodic axes).
+pub const BUILD_BYTES_PER_NODE: u128 = 5;
 
 /// Estimated peak memory (bytes) of building a grid of `nodes` nodes with `periodic` periodic
 /// axes: [`BUILD_BYTES_PER_NODE`] plus a 2-byte wrap offset per periodic axis, per node.

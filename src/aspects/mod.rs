@@ -150,7 +150,7 @@ pub struct AspectSettings {
     pub seed: u64,
     /// Largest number of grid nodes (plus subcells in certified mode) accepted, a memory guard
     /// checked before anything is allocated: building a grid takes about
-    /// [`grid::BUILD_BYTES_PER_NODE`] bytes per node plus 2 per periodic axis (17 on a 4-axis
+    /// [`grid::BUILD_BYTES_PER_NODE`] bytes per node plus 2 per periodic axis (13 on a 4-axis
     /// torus), so the default `2^28` (268 435 456 nodes) is about 3.5 GB at most (the CRX
     /// certified map at resolution 16, about 1.75 GiB, fits). At most [`MAX_GRID_NODES`] (the
     /// `u32` node ids). The refusal ([`AspectError::TooLarge`]) gives the node count, the memory

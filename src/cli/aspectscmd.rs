@@ -632,7 +632,7 @@ fn parse_target(robot: &Robot, a: &ConnectArgs, q0: &[f64]) -> Result<Target> {
 
 pub fn connect_cmd(a: ConnectArgs) -> Result<ExitCode> {
     let robot = load_robot(&a.robot)?;
-    let q0 = parse_q(&robot, &a.q0, a.deg)?;
+    let q0 = parse_q_flag(&robot, &a.q0, "--q0", a.deg)?;
     let target = parse_target(&robot, &a, &q0)?;
     let settings = a.map.settings(&robot, a.domain)?;
     let res = ik::solve(&robot, &target, &IkSettings::default())?;
