@@ -19,7 +19,11 @@ pub enum RobotCmd {
         json: bool,
     },
     /// List the bundled robots.
-    List,
+    List {
+        /// Machine-readable output: an array of `{name, task, dof}`.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(Args, Debug)]
@@ -39,10 +43,17 @@ pub struct FkArgs {
 
 pub fn robot(cmd: RobotCmd) -> Result<ExitCode> {
     match cmd {
-        RobotCmd::List => {
+        RobotCmd::List { json } => {
+            let mut list = Vec::new();
             for n in cuspidal::robot::bundled_names() {
                 let r = cuspidal::robot::bundled(n)?;
-                println!("{n:10} {:?} {} joints", r.task, r.dof());
+                if !json {
+                    println!("{n:10} {:?} {} joints", r.task, r.dof());
+                }
+                list.push(json!({"name": n, "task": format!("{:?}", r.task).to_lowercase(), "dof": r.dof()}));
+            }
+            if json {
+                print_json(&serde_json::Value::Array(list))?;
             }
             Ok(ExitCode::SUCCESS)
         }

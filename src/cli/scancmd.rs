@@ -511,6 +511,9 @@ pub struct SweepArgs {
     pub png: Option<PathBuf>,
     #[command(flatten)]
     pub opts: ScanOpts,
+    /// Print a final summary object (JSON) on stdout: family, output, counts, failed members.
+    #[arg(long)]
+    pub json: bool,
 }
 
 pub fn sweep_cmd(a: SweepArgs) -> Result<ExitCode> {
@@ -543,12 +546,15 @@ pub fn sweep_cmd(a: SweepArgs) -> Result<ExitCode> {
             varying.len()
         );
     }
-    let first = fam.robot(0)?;
-    let settings = a.opts.build(&first, 300)?;
+    // Settings and their check come from the base robot, whose structure (joint count and
+    // types) every member shares: a member that cannot be built or mapped, the first as any
+    // other, becomes an `error: ...` row (exit 1), never an abort of the whole sweep.
+    let base = fam.base_robot()?;
+    let settings = a.opts.build(&base, 300)?;
     anyhow::ensure!(a.opts.scene.is_none(), "--scene applies to `scan` only, not to sweeps");
     // Validate the settings once before starting (a bad setting fails fast, no file written).
     settings.validate()?;
-    cuspidal::aspects::build(&first, &settings.aspects)?;
+    cuspidal::aspects::build(&base, &settings.aspects)?;
     let verdict = |r: &Robot| -> Row {
         match scan_robot(r, &settings) {
             Ok(rep) => sweep_row(&rep),
@@ -616,12 +622,76 @@ pub fn sweep_cmd(a: SweepArgs) -> Result<ExitCode> {
             &failed[..failed.len().min(10)]
         );
     }
+    let mut map = None;
     if let Some(png) = &a.png {
         let (drawn, agree) =
             cuspidal::plot::sweep::classification_map(png, &table, varying[0], varying[1], &[], &fam.name)?;
         eprintln!("classification map of {drawn} robots ({agree} agree) in {}", png.display());
+        map = Some(MapSummary { png: png.clone(), drawn, agree });
+    }
+    if a.json {
+        print_json(&serde_json::to_value(SweepSummary {
+            family: fam.name.clone(),
+            csv: out.clone(),
+            members: fam.len(),
+            shard: format!("{}/{}", shard.index, shard.count),
+            rows: table.rows.len(),
+            computed: n,
+            failed: failed.clone(),
+            settings: id,
+            map,
+        })?)?;
     }
     Ok(if failed.is_empty() { ExitCode::SUCCESS } else { ExitCode::from(1) })
+}
+
+/// `sweep --json`: the final summary of a sweep (its rows are in the CSV).
+#[derive(serde::Serialize, serde::Deserialize, Debug)]
+pub struct SweepSummary {
+    /// Family name.
+    pub family: String,
+    /// The sweep CSV.
+    pub csv: PathBuf,
+    /// Members of the whole family.
+    pub members: usize,
+    /// Shard `i/n` this run computed.
+    pub shard: String,
+    /// Rows now in the CSV (this shard's members, when complete).
+    pub rows: usize,
+    /// Robots computed by this run (the others were already in the CSV, `--resume`).
+    pub computed: usize,
+    /// Indices whose row is `error: ...` (exit 1 when any).
+    pub failed: Vec<usize>,
+    /// Fingerprint of the scan settings (the CSV's `settings=`).
+    pub settings: String,
+    /// The classification map, with `--png`.
+    pub map: Option<MapSummary>,
+}
+
+/// A classification map drawn from a sweep CSV.
+#[derive(serde::Serialize, serde::Deserialize, Debug)]
+pub struct MapSummary {
+    /// The PNG written.
+    pub png: PathBuf,
+    /// Robots drawn.
+    pub drawn: usize,
+    /// Robots whose map verdict agrees with their cusp verdict.
+    pub agree: usize,
+}
+
+/// `merge --json`: what was merged.
+#[derive(serde::Serialize, serde::Deserialize, Debug)]
+pub struct MergeSummary {
+    /// Family name.
+    pub family: String,
+    /// Members of the family (all present in the output).
+    pub members: usize,
+    /// Rows written.
+    pub rows: usize,
+    /// Settings fingerprint shared by every input, when they carry one.
+    pub settings: Option<String>,
+    /// The merged CSV.
+    pub out: PathBuf,
 }
 
 #[derive(Args, Debug)]
@@ -644,6 +714,9 @@ pub struct PlotSweepArgs {
     /// Title (default: the family name).
     #[arg(long)]
     pub title: Option<String>,
+    /// Print a summary object (JSON) on stdout: the PNG, robots drawn, agreement.
+    #[arg(long)]
+    pub json: bool,
 }
 
 pub fn plot_sweep_cmd(a: PlotSweepArgs) -> Result<ExitCode> {
@@ -658,6 +731,9 @@ pub fn plot_sweep_cmd(a: PlotSweepArgs) -> Result<ExitCode> {
     let (drawn, agree) =
         cuspidal::plot::sweep::classification_map(&a.png, &table, &a.x, &a.y, &filter, &title)?;
     eprintln!("classification map of {drawn} robots ({agree} agree) in {}", a.png.display());
+    if a.json {
+        print_json(&serde_json::to_value(MapSummary { png: a.png.clone(), drawn, agree })?)?;
+    }
     Ok(ExitCode::SUCCESS)
 }
 
@@ -669,11 +745,23 @@ pub struct MergeArgs {
     /// Merged CSV.
     #[arg(long)]
     pub out: PathBuf,
+    /// Print a summary object (JSON) on stdout.
+    #[arg(long)]
+    pub json: bool,
 }
 
 pub fn merge_cmd(a: MergeArgs) -> Result<ExitCode> {
     let inputs: Vec<&Path> = a.inputs.iter().map(|p| p.as_path()).collect();
     let t = sweep::merge(&inputs, &a.out)?;
     eprintln!("merged {} rows of family {} into {}", t.rows.len(), t.family, a.out.display());
+    if a.json {
+        print_json(&serde_json::to_value(MergeSummary {
+            family: t.family.clone(),
+            members: t.members,
+            rows: t.rows.len(),
+            settings: t.settings.clone(),
+            out: a.out.clone(),
+        })?)?;
+    }
     Ok(ExitCode::SUCCESS)
 }

@@ -14,7 +14,7 @@ use super::family::Family;
 use crate::robot::Robot;
 use rayon::prelude::*;
 use std::collections::BTreeMap;
-use std::io::{BufRead, Write};
+use std::io::Write;
 use std::path::Path;
 use std::sync::Mutex;
 use thiserror::Error;
@@ -42,6 +42,9 @@ pub enum SweepError {
         /// What differs.
         reason: String,
     },
+    /// Another sweep holds the output's lock.
+    #[error("{0}: another sweep is writing this file (wait for it to finish, or choose another --out)")]
+    Locked(String),
     /// Bad shard specification.
     #[error("shard `{0}`: expected i/n with 0 <= i < n")]
     Shard(String),
@@ -84,7 +87,6 @@ fn io(file: &Path) -> impl Fn(std::io::Error) -> SweepError + '_ {
     move |cause| SweepError::Io { file: file.display().to_string(), cause }
 }
 
-/// Read the indices already present in a sweep CSV (for resuming), checking its header.
 /// Whether a row of an existing output is kept on `--resume`: complete (as many columns as the
 /// header, a numeric index) and not a failure (first result column `error: ...`, retried).
 fn reusable(line: &str, ncols: usize, first_result: usize) -> bool {
@@ -94,65 +96,132 @@ fn reusable(line: &str, ncols: usize, first_result: usize) -> bool {
         && !cols.get(first_result).is_some_and(|c| c.starts_with("error:"))
 }
 
-/// Indices already computed in `path`, and whether the file must be rewritten (torn lines or
-/// failed rows to drop).
-fn existing(
-    path: &Path,
-    comment: &str,
-    header: &str,
-    first_result: usize,
-) -> Result<(Vec<usize>, bool), SweepError> {
-    let f = std::fs::File::open(path).map_err(io(path))?;
-    let mut done = Vec::new();
-    let mut lines = std::io::BufReader::new(f).lines();
-    // The comment names the family, its size and the shard: resuming another family's or
-    // another shard's file would mix their rows.
-    match lines.next() {
-        Some(Ok(c)) if c == comment => {}
-        // Torn while the first line was written: nothing follows it.
-        Some(Ok(c)) if comment.starts_with(c.as_str()) => {
-            return match lines.next() {
-                None => Ok((done, true)),
-                Some(_) => Err(SweepError::Mismatch {
-                    file: path.display().to_string(),
+/// The complete lines of a CSV text (each ended by a newline) and the torn tail after the last
+/// newline (`""` when the text ends with one). A line without its newline was being written
+/// when the writer stopped: its last value may be cut anywhere, so it is never read as a row.
+fn complete_lines(text: &str) -> (Vec<&str>, &str) {
+    let cut = text.rfind('\n').map_or(0, |k| k + 1);
+    (text[..cut].lines().collect(), &text[cut..])
+}
+
+/// Rows of a sweep CSV keyed by index; an index that appears twice with identical rows is kept
+/// once, with different rows it is an error naming both lines (1-based line numbers).
+fn rows_by_index<'a>(
+    file: &Path,
+    lines: impl Iterator<Item = (usize, &'a str)>,
+) -> Result<(BTreeMap<usize, (usize, &'a str)>, bool), SweepError> {
+    let mut rows: BTreeMap<usize, (usize, &'a str)> = BTreeMap::new();
+    let mut duplicates = false;
+    for (no, l) in lines {
+        let first_col = l.split(',').next().unwrap_or("");
+        let idx: usize = first_col.parse().map_err(|_| SweepError::Mismatch {
+            file: file.display().to_string(),
+            reason: format!("line {no}: bad index `{first_col}`"),
+        })?;
+        match rows.get(&idx) {
+            Some(&(_, prev)) if prev == l => duplicates = true,
+            Some(&(first, _)) => {
+                return Err(SweepError::Mismatch {
+                    file: file.display().to_string(),
                     reason: format!(
-                        "cannot resume: its first line `{c}` differs from this sweep's `{comment}`"
+                        "index {idx} appears twice with different values (lines {first} and {no}); \
+                         delete the wrong one"
                     ),
-                }),
+                })
+            }
+            None => {
+                rows.insert(idx, (no, l));
             }
         }
-        Some(Ok(c)) => {
-            return Err(SweepError::Mismatch {
-                file: path.display().to_string(),
-                reason: format!("cannot resume: its first line `{c}` differs from this sweep's `{comment}`"),
-            })
-        }
-        Some(Err(e)) => return Err(io(path)(e)),
-        None => return Ok((done, true)),
     }
-    match lines.next() {
-        Some(Ok(h)) if h == header => {}
-        Some(Ok(h)) => {
-            return Err(SweepError::Mismatch {
-                file: path.display().to_string(),
-                reason: format!("header `{h}` differs from this sweep's `{header}`"),
-            })
+    Ok((rows, duplicates))
+}
+
+/// What `--resume` keeps of an existing output: the indices already computed, and the new
+/// file text when it must be rewritten (a torn last line, failed rows or identical duplicate
+/// rows to drop).
+struct Existing {
+    done: Vec<usize>,
+    rewrite: Option<String>,
+}
+
+/// Read an existing sweep output for resuming, checking its comment line and header.
+fn existing(path: &Path, comment: &str, header: &str, first_result: usize) -> Result<Existing, SweepError> {
+    let text = std::fs::read_to_string(path).map_err(io(path))?;
+    let (lines, tail) = complete_lines(&text);
+    let mismatch = |reason: String| SweepError::Mismatch { file: path.display().to_string(), reason };
+    let fresh = || Existing { done: Vec::new(), rewrite: Some(format!("{comment}\n{header}\n")) };
+    // The comment names the family, its size, the shard and the settings: resuming another
+    // family's, shard's or settings' file would mix their rows.
+    match lines.first() {
+        Some(&c) if c == comment => {}
+        Some(&c) => {
+            return Err(mismatch(format!(
+                "cannot resume: its first line `{c}` differs from this sweep's `{comment}`"
+            )))
         }
-        _ => return Ok((done, true)),
+        // Killed while the first line was written: nothing else is there.
+        None if comment.starts_with(tail) => return Ok(fresh()),
+        None => {
+            return Err(mismatch(format!(
+                "cannot resume: its first line `{tail}` differs from this sweep's `{comment}`"
+            )))
+        }
+    }
+    match lines.get(1) {
+        Some(&h) if h == header => {}
+        Some(&h) => return Err(mismatch(format!("header `{h}` differs from this sweep's `{header}`"))),
+        // Killed while the header was written.
+        None if header.starts_with(tail) => return Ok(fresh()),
+        None => return Err(mismatch(format!("header `{tail}` differs from this sweep's `{header}`"))),
     }
     let ncols = header.split(',').count();
-    let mut torn = false;
-    for l in lines {
-        let l = l.map_err(io(path))?;
-        if !reusable(&l, ncols, first_result) {
-            torn = true; // interrupted write or failed robot: dropped, rewritten and recomputed
-            continue;
+    let body = lines.iter().enumerate().skip(2).map(|(k, l)| (k + 1, *l));
+    let mut dropped = !tail.is_empty();
+    let kept = body.filter(|(_, l)| {
+        let ok = reusable(l, ncols, first_result);
+        dropped |= !ok; // a failed robot or a malformed line: dropped and recomputed
+        ok
+    });
+    let (rows, duplicates) = rows_by_index(path, kept)?;
+    let done = rows.keys().copied().collect();
+    let rewrite = (dropped || duplicates).then(|| {
+        let mut keep = format!("{comment}\n{header}\n");
+        let mut ordered: Vec<&(usize, &str)> = rows.values().collect();
+        ordered.sort_unstable(); // file order: completion order is kept
+        for (_, l) in ordered {
+            keep.push_str(l);
+            keep.push('\n');
         }
-        if let Some(Ok(i)) = l.split(',').next().map(str::parse) {
-            done.push(i);
-        }
+        keep
+    });
+    Ok(Existing { done, rewrite })
+}
+
+/// An exclusive advisory lock on a sweep output, held while the sweep appends to it: a second
+/// sweep (or `--resume`) on the same file fails at once instead of writing duplicate rows.
+/// The lock file is `.<name>.lock` beside the output; it stays (empty) after the sweep.
+fn lock_output(out: &Path) -> Result<std::fs::File, SweepError> {
+    let name = out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let lock = out.with_file_name(format!(".{name}.lock"));
+    let f = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&lock)
+        .map_err(io(&lock))?;
+    match f.try_lock() {
+        Ok(()) => Ok(f),
+        Err(std::fs::TryLockError::WouldBlock) => Err(SweepError::Locked(out.display().to_string())),
+        Err(std::fs::TryLockError::Error(e)) => Err(io(&lock)(e)),
     }
-    Ok((done, torn))
+}
+
+/// Test hook: with `CUSPIDAL_FAULT=sweep-mid-row`, the sweep writes the first half of its
+/// second row, flushes it and aborts (a kill in the middle of a write), for the fault tests.
+fn fault_mid_row(line: &str, written: usize) -> Option<&str> {
+    (written == 1 && std::env::var("CUSPIDAL_FAULT").is_ok_and(|v| v == "sweep-mid-row"))
+        .then(|| &line[..line.len() / 2])
 }
 
 /// Run `verdict` on every member of `family` in `shard`, appending rows to `out`.
@@ -213,33 +282,21 @@ where
     if let Some(id) = settings {
         comment.push_str(&format!(" settings={id}"));
     }
-    let mut done: Vec<usize> = Vec::new();
-    if resume && out.exists() {
-        let first_result = 1 + family.params.len();
-        let (d, torn) = existing(out, &comment, &header, first_result)?;
-        done = d;
-        if torn {
-            // Rewrite the file without the torn line and the failed rows (atomically).
-            let text = std::fs::read_to_string(out).map_err(io(out))?;
-            let ncols = header.split(',').count();
-            // The comment and header are written anew: they may be the torn part (a file
-            // killed before its header was complete); `existing` checked any that are there.
-            let mut keep = format!("{comment}\n{header}\n");
-            for l in text.lines().skip(2) {
-                if reusable(l, ncols, first_result) {
-                    keep.push_str(l);
-                    keep.push('\n');
-                }
-            }
-            crate::files::write_atomic(out, keep.as_bytes())?;
+    if let Some(p) = out.parent() {
+        if !p.as_os_str().is_empty() {
+            std::fs::create_dir_all(p).map_err(io(p))?;
         }
     }
-    if !(resume && out.exists()) {
-        if let Some(p) = out.parent() {
-            if !p.as_os_str().is_empty() {
-                std::fs::create_dir_all(p).map_err(io(p))?;
-            }
+    let _lock = lock_output(out)?;
+    let mut done: Vec<usize> = Vec::new();
+    if resume && out.exists() {
+        let ex = existing(out, &comment, &header, 1 + family.params.len())?;
+        done = ex.done;
+        if let Some(text) = ex.rewrite {
+            // Without the torn line, the failed rows and repeated rows (atomically).
+            crate::files::write_atomic(out, text.as_bytes())?;
         }
+    } else {
         std::fs::write(out, format!("{comment}\n{header}\n")).map_err(io(out))?;
     }
     done.sort_unstable();
@@ -270,7 +327,12 @@ where
         debug_assert_eq!(row.len(), columns.len());
         let values: Vec<String> = row.into_iter().map(|(_, v)| v.replace(',', ";")).collect();
         let line = format!("{idx},{},{}\n", params.join(","), values.join(","));
-        let mut w = writer.lock().unwrap();
+        let mut w = writer.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(half) = fault_mid_row(&line, w.1) {
+            let _ = w.0.write_all(half.as_bytes()).and_then(|_| w.0.flush());
+            eprintln!("cuspidal: CUSPIDAL_FAULT=sweep-mid-row: aborting");
+            std::process::abort();
+        }
         if w.2.is_none() {
             if let Err(e) = w.0.write_all(line.as_bytes()).and_then(|_| w.0.flush()) {
                 w.2 = Some(e);
@@ -279,7 +341,7 @@ where
         w.1 += 1;
         progress(w.1, total);
     });
-    let (_, n, err) = writer.into_inner().unwrap();
+    let (_, n, err) = writer.into_inner().unwrap_or_else(|p| p.into_inner());
     if let Some(e) = err {
         return Err(io(out)(e));
     }
@@ -315,23 +377,11 @@ pub fn read_table(path: &Path) -> Result<SweepTable, SweepError> {
     })?;
     let settings = get("settings=");
     let header: Vec<String> = lines.next().unwrap_or("").split(',').map(str::to_string).collect();
-    let mut rows = BTreeMap::new();
-    for l in lines {
-        let cols: Vec<String> = l.split(',').map(str::to_string).collect();
-        if cols.len() != header.len() {
-            continue;
-        }
-        let idx: usize = cols[0].parse().map_err(|_| SweepError::Mismatch {
-            file: file.clone(),
-            reason: format!("bad index `{}`", cols[0]),
-        })?;
-        if rows.insert(idx, cols).is_some() {
-            return Err(SweepError::Mismatch {
-                file: file.clone(),
-                reason: format!("index {idx} appears twice"),
-            });
-        }
-    }
+    // A last line without its newline is torn (the writer was stopped inside it): not a row.
+    let (complete, _) = complete_lines(&text);
+    let body = complete.iter().enumerate().skip(2).map(|(k, l)| (k + 1, *l));
+    let (found, _) = rows_by_index(path, body.filter(|(_, l)| l.split(',').count() == header.len()))?;
+    let rows = found.into_iter().map(|(k, (_, l))| (k, l.split(',').map(str::to_string).collect())).collect();
     Ok(SweepTable { family, members, settings, header, rows })
 }
 
@@ -501,6 +551,66 @@ mod tests {
         let m = merge(&[sa.as_path(), sb.as_path()], &dir.join("tagged.csv")).unwrap();
         assert_eq!(m.settings.as_deref(), Some(ia.as_str()));
         assert_eq!(read_table(&dir.join("tagged.csv")).unwrap().settings, m.settings);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// Resume after a cut inside the last column (no newline), with duplicate rows (two
+    /// resumes at once before the lock existed), with a torn header; and a second sweep on a
+    /// locked output.
+    #[test]
+    fn torn_rows_duplicates_and_locks() {
+        let dir = std::env::temp_dir().join(format!("cuspidal-sweep-torn-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f = family();
+        let run = |p: &Path| run_sweep(&f, &["det"], verdict, p, Shard::ALL, true, &|_, _| {});
+        let full = dir.join("full.csv");
+        run_sweep(&f, &["det"], verdict, &full, Shard::ALL, false, &|_, _| {}).unwrap();
+        let text = std::fs::read_to_string(&full).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        let want = read_table(&full).unwrap().rows;
+        // `head -n 8 full.csv > cut.csv; truncate -s -3 cut.csv`: the sixth row loses its last
+        // digits and its newline. It is not read as a row, and resume recomputes it.
+        let cut = dir.join("cut.csv");
+        let head = lines[..8].join("\n") + "\n";
+        std::fs::write(&cut, &head[..head.len() - 3]).unwrap();
+        let sixth: usize = lines[7].split(',').next().unwrap().parse().unwrap();
+        assert!(!read_table(&cut).unwrap().rows.contains_key(&sixth), "a torn row is not a row");
+        assert_eq!(run(&cut).unwrap(), f.len() - 5);
+        assert_eq!(read_table(&cut).unwrap().rows, want);
+        let rewritten = std::fs::read_to_string(&cut).unwrap();
+        assert!(rewritten.lines().all(|l| l.starts_with('#') || l.split(',').count() == 4), "{rewritten}");
+        // An identical duplicate collapses; the file is rewritten without it.
+        let dup = dir.join("dup.csv");
+        std::fs::write(&dup, format!("{text}{}\n", lines[4])).unwrap();
+        assert_eq!(run(&dup).unwrap(), 0);
+        assert_eq!(std::fs::read_to_string(&dup).unwrap().lines().count(), lines.len());
+        assert_eq!(read_table(&dup).unwrap().rows, want);
+        // A conflicting duplicate is an error naming both lines, for resume and for merge.
+        let (idx, rest) = lines[4].split_once(',').unwrap();
+        let (keep, _) = rest.rsplit_once(',').unwrap();
+        let conflict = dir.join("conflict.csv");
+        std::fs::write(&conflict, format!("{text}{idx},{keep},0.5\n")).unwrap();
+        let n = lines.len() + 1;
+        for r in [run(&conflict).map(|_| ()), read_table(&conflict).map(|_| ())] {
+            let e = r.unwrap_err().to_string();
+            assert!(e.contains(&format!("index {idx}")) && e.contains(&format!("lines 5 and {n}")), "{e}");
+        }
+        // Killed while the header was written: resumed from scratch.
+        let torn = dir.join("torn.csv");
+        std::fs::write(&torn, format!("{}\nindex,a2,a", lines[0])).unwrap();
+        assert_eq!(run(&torn).unwrap(), f.len());
+        assert_eq!(read_table(&torn).unwrap().rows, want);
+        // A header that is complete but different is refused (another sweep's file).
+        let other = dir.join("other.csv");
+        std::fs::write(&other, format!("{}\nindex,a2,a4,det\n", lines[0])).unwrap();
+        assert!(matches!(run(&other), Err(SweepError::Mismatch { .. })));
+        // A second sweep on an output whose lock is held fails at once and changes nothing.
+        let held = lock_output(&full).unwrap();
+        let r = run_sweep(&f, &["det"], verdict, &full, Shard::ALL, false, &|_, _| {});
+        assert!(matches!(&r, Err(SweepError::Locked(_))), "{r:?}");
+        assert_eq!(std::fs::read_to_string(&full).unwrap(), text);
+        drop(held);
+        assert_eq!(run(&full).unwrap(), 0);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
