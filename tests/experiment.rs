@@ -361,3 +361,45 @@ fn a_closed_stdout_pipe_ends_quietly() {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+/// Every command takes `--json` (issue 14.5): each leaf command's help lists it.
+#[test]
+fn every_command_takes_json() {
+    use super::common::run_cli;
+    let leaves: &[&[&str]] = &[
+        &["robot", "show"],
+        &["robot", "list"],
+        &["fk"],
+        &["ik"],
+        &["aspects"],
+        &["workspace"],
+        &["connect"],
+        &["plan", "pair"],
+        &["plan", "ptp"],
+        &["plan", "amc"],
+        &["scan"],
+        &["sweep"],
+        &["merge"],
+        &["plot-sweep"],
+        &["run"],
+    ];
+    for leaf in leaves {
+        let (c, o, e) = run_cli(&[*leaf, &["--help"]].concat());
+        assert_eq!(c, 0, "{leaf:?}: {e}");
+        assert!(o.contains("--json"), "`cuspidal {}` has no --json:\n{o}", leaf.join(" "));
+    }
+    // And the list is complete: every command of `cuspidal --help` is covered.
+    let (_, o, _) = run_cli(&["--help"]);
+    let listed: Vec<&str> = o
+        .lines()
+        .skip_while(|l| !l.starts_with("Commands:"))
+        .skip(1)
+        .take_while(|l| l.starts_with("  "))
+        .filter_map(|l| l.split_whitespace().next())
+        .filter(|c| *c != "help")
+        .collect();
+    assert!(listed.len() >= 12, "{o}");
+    for c in listed {
+        assert!(leaves.iter().any(|l| l[0] == c), "command `{c}` is not in the --json list");
+    }
+}

@@ -512,3 +512,105 @@ fn scan_plan_solves_the_witness_change() {
     assert!(o.contains("nothing to plan"), "{o}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `sweep`, `merge` and `plot-sweep` print a final JSON summary with `--json`.
+#[test]
+fn sweep_merge_and_plot_sweep_print_json_summaries() {
+    let dir = temp_dir("scan-json");
+    let fam = write_family(&dir, 3); // 12 robots
+    let parts: Vec<String> =
+        (0..2).map(|i| dir.join(format!("p{i}.csv")).to_str().unwrap().to_string()).collect();
+    for (i, p) in parts.iter().enumerate() {
+        let shard = format!("{i}/2");
+        let (c, o, e) = run_cli(
+            &[&["sweep", fam.to_str().unwrap(), "--shard", &shard, "--out", p, "--json"], SWEEP_FLAGS]
+                .concat(),
+        );
+        assert_eq!(c, 0, "{e}");
+        let v: serde_json::Value = serde_json::from_str(&o).unwrap_or_else(|e| panic!("{e}: {o}"));
+        assert_eq!((v["family"].as_str(), v["members"].as_u64()), (Some("fam"), Some(12)));
+        assert_eq!((v["rows"].as_u64(), v["computed"].as_u64()), (Some(6), Some(6)), "{v}");
+        assert_eq!(v["shard"], shard.as_str());
+        assert_eq!(v["failed"], serde_json::json!([]));
+        assert_eq!(v["settings"].as_str(), read_table(Path::new(p)).unwrap().settings.as_deref());
+    }
+    let merged = dir.join("m.csv");
+    let (c, o, e) = run_cli(&["merge", &parts[0], &parts[1], "--out", merged.to_str().unwrap(), "--json"]);
+    assert_eq!(c, 0, "{e}");
+    let v: serde_json::Value = serde_json::from_str(&o).unwrap();
+    assert_eq!((v["rows"].as_u64(), v["members"].as_u64()), (Some(12), Some(12)));
+    let png = dir.join("m.png");
+    let (c, o, e) = run_cli(&[
+        "plot-sweep",
+        merged.to_str().unwrap(),
+        "--x",
+        "a2",
+        "--y",
+        "a3",
+        "--png",
+        png.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(c, 0, "{e}");
+    let v: serde_json::Value = serde_json::from_str(&o).unwrap();
+    assert_eq!(v["drawn"].as_u64(), Some(12));
+    assert!(v["agree"].as_u64().unwrap() <= 12 && png.exists());
+    let (c, o, _) = run_cli(&["robot", "list", "--json"]);
+    assert_eq!(c, 0);
+    let v: serde_json::Value = serde_json::from_str(&o).unwrap();
+    let crx = v.as_array().unwrap().iter().find(|r| r["name"] == "crx10ial").unwrap();
+    assert_eq!((crx["dof"].as_u64(), crx["task"].as_str()), (Some(6), Some("pose")));
+}
+
+/// A sweep killed inside a row (the row half written, no newline) resumes to the
+/// uninterrupted result; the torn row is recomputed, not kept with its cut value.
+#[test]
+fn sweep_killed_mid_row_resumes_to_the_full_result() {
+    let dir = temp_dir("scan-midrow");
+    let fam = write_family(&dir, 3);
+    let full = dir.join("full.csv");
+    let (c, _, e) =
+        run_cli(&[&["sweep", fam.to_str().unwrap(), "--out", full.to_str().unwrap()], SWEEP_FLAGS].concat());
+    assert_eq!(c, 0, "{e}");
+    let part = dir.join("part.csv");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_cuspidal"))
+        .args([&["sweep", fam.to_str().unwrap(), "--out", part.to_str().unwrap()], SWEEP_FLAGS].concat())
+        .env("CUSPIDAL_FAULT", "sweep-mid-row")
+        .output()
+        .unwrap();
+    assert!(!out.status.success(), "the fault hook aborts the sweep");
+    let text = std::fs::read_to_string(&part).unwrap();
+    assert!(!text.ends_with('\n'), "the file ends inside a row: {text}");
+    assert_eq!(read_table(&part).unwrap().rows.len(), 1, "the torn row is not read as a row");
+    let (c, _, e) = run_cli(
+        &[&["sweep", fam.to_str().unwrap(), "--out", part.to_str().unwrap(), "--resume"], SWEEP_FLAGS]
+            .concat(),
+    );
+    assert_eq!(c, 0, "{e}");
+    assert!(e.contains("11 robots computed"), "{e}");
+    assert_eq!(rows_without_time(&part), rows_without_time(&full));
+}
+
+/// A family whose first member cannot be built (a length of 1e200 m) is swept like one whose
+/// later member cannot: an `error: ...` row for it, the other rows computed, exit 1.
+#[test]
+fn unbuildable_first_member_is_an_error_row_not_an_abort() {
+    let dir = temp_dir("scan-badfirst");
+    let fam = dir.join("bad.toml");
+    std::fs::write(
+        &fam,
+        "name = \"bad\"\nbase = \"orth3r\"\n[[robots]]\na2 = 1e200\n[[robots]]\na2 = 1.0\n[[robots]]\na2 = 1e200\n",
+    )
+    .unwrap();
+    let out = dir.join("bad.csv");
+    let (c, o, e) = run_cli(
+        &[&["sweep", fam.to_str().unwrap(), "--out", out.to_str().unwrap(), "--json"], SWEEP_FLAGS].concat(),
+    );
+    assert_eq!(c, 1, "{e}");
+    let v: serde_json::Value = serde_json::from_str(&o).unwrap();
+    assert_eq!(v["failed"], serde_json::json!([0, 2]), "{e}");
+    let t = read_table(&out).unwrap();
+    assert_eq!(t.rows.len(), 3);
+    assert!(t.rows[&0][2].starts_with("error:") && t.rows[&0][2].contains("a2"), "{:?}", t.rows[&0]);
+    assert!(!t.rows[&1][2].starts_with("error:"), "{:?}", t.rows[&1]);
+}
