@@ -90,7 +90,9 @@ pub struct PlanOptions {
     /// Margin (rad) from the joint limits required to reuse a copy. Default 1e-3.
     pub copy_margin: f64,
     /// Skip pairs whose [`PairOutcome::lower_bound`] exceeds the best optimal time found so
-    /// far (pairs are solved in increasing lower-bound order); the winner is unchanged, the
+    /// far (pairs are solved in increasing lower-bound order, in batches of [`PRUNE_BATCH`]
+    /// after a first pair alone, each batch pruned against the batches before it, so the
+    /// pruned set is the same for every thread count); the winner is unchanged, the
     /// skipped pairs are reported `pruned`. Default false (the paper solves every pair).
     pub prune: bool,
     /// Collision bodies (scene obstacles, self-collision): every OCP carries their
@@ -200,6 +202,10 @@ pub fn plan_pairs(
     plan_pairs_with(robot, pairs, map, path_settings, s, &PlanOptions::default())
 }
 
+/// Pairs per batch when pruning (after a first batch of one pair): each batch prunes against
+/// the best optimal time of the batches before it (see [`PlanOptions::prune`]).
+pub const PRUNE_BATCH: usize = 4;
+
 /// [`plan_pairs`] with explicit [`PlanOptions`].
 ///
 /// Order of work: the aspect-map connectivity of all pairs (parallel; each solved pair asks
@@ -248,7 +254,7 @@ pub fn plan_pairs_with(
         pairs.iter().map(|_| Mutex::new(None)).collect();
     let best_t = Mutex::new(f64::INFINITY);
     let solved = AtomicUsize::new(0);
-    let run_one = |index: usize| {
+    let run_one = |index: usize, bound: f64| {
         let (q0, qt) = &pairs[index];
         let connected = &conns[index];
         let mk = |result: OcpResult, copy_of: Option<usize>, pruned: bool, path_points: usize| PairOutcome {
@@ -286,7 +292,7 @@ pub fn plan_pairs_with(
                 return;
             }
         }
-        if opts.prune && lb[index] > *best_t.lock().unwrap() {
+        if opts.prune && lb[index] > bound {
             let mut r = ocp::solve_pair(robot, q0, qt, Connection::NotConnected, s);
             if let Ok(r) = r.as_mut() {
                 r.status = OcpStatus::Pruned;
@@ -332,19 +338,32 @@ pub fn plan_pairs_with(
     let phase_a: Vec<usize> = order.iter().copied().filter(|&i| rep_of[i].is_none()).collect();
     let phase_b: Vec<usize> = order.iter().copied().filter(|&i| rep_of[i].is_some()).collect();
     for phase in [phase_a, phase_b] {
-        let next = AtomicUsize::new(0);
-        let workers = rayon::current_num_threads().max(1).min(phase.len().max(1));
-        rayon::scope(|sc| {
-            for _ in 0..workers {
-                sc.spawn(|_| loop {
-                    let k = next.fetch_add(1, Ordering::Relaxed);
-                    if k >= phase.len() {
-                        break;
-                    }
-                    run_one(phase[k]);
-                });
-            }
-        });
+        // With `prune`, the pairs run in batches of fixed size (the first alone) and each
+        // batch prunes against the best time of the batches before it: which pairs are pruned
+        // then depends on the pairs and the order, never on the number of threads or on
+        // which solve finishes first.
+        let batches: Vec<&[usize]> = if opts.prune {
+            let (first, rest) = phase.split_at(phase.len().min(1));
+            std::iter::once(first).chain(rest.chunks(PRUNE_BATCH)).filter(|b| !b.is_empty()).collect()
+        } else {
+            vec![&phase[..]]
+        };
+        for batch in batches {
+            let bound = *best_t.lock().unwrap();
+            let next = AtomicUsize::new(0);
+            let workers = rayon::current_num_threads().max(1).min(batch.len().max(1));
+            rayon::scope(|sc| {
+                for _ in 0..workers {
+                    sc.spawn(|_| loop {
+                        let k = next.fetch_add(1, Ordering::Relaxed);
+                        if k >= batch.len() {
+                            break;
+                        }
+                        run_one(batch[k], bound);
+                    });
+                }
+            });
+        }
     }
     let mut out = Vec::with_capacity(pairs.len());
     for sl in slots {
@@ -420,4 +439,41 @@ pub fn amc_with(
     let pairs: Vec<(Vec<f64>, Vec<f64>)> =
         cands.into_iter().filter(|c| !same_mod_2pi(&c.q)).map(|c| (q0.to_vec(), c.q)).collect();
     plan_pairs_with(robot, &pairs, map, path_settings, s, opts)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// `prune` prunes the same pairs with one thread as with two (issue 15.19): the pruned set,
+    /// every status and every T are equal.
+    #[test]
+    fn pruning_does_not_depend_on_the_thread_count() {
+        let r = crate::robot::load("nonorth3r").unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let q0 = vec![0.3, -1.0, 1.0];
+        // One short motion (the winner), then long ones whose lower bounds exceed its time:
+        // with two threads the old scheme solved the second pair beside the first (nothing
+        // to prune against yet), with one thread it pruned it.
+        let mut pairs: Vec<(Vec<f64>, Vec<f64>)> = vec![(q0.clone(), vec![0.4, -0.9, 1.1])];
+        for _ in 0..7 {
+            let qt: Vec<f64> = q0.iter().map(|x| x + 4.0 + rng.random_range(0.0..1.0)).collect();
+            pairs.push((q0.clone(), qt));
+        }
+        let opts = PlanOptions { prune: true, ..Default::default() };
+        let s = OcpSettings::default();
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| plan_pairs_with(&r, &pairs, None, &Default::default(), &s, &opts)).unwrap()
+        };
+        let (a, b) = (run(1), run(2));
+        let key = |p: &PlanReport| -> Vec<(OcpStatus, Option<u64>)> {
+            p.pairs.iter().map(|o| (o.result.status, o.result.t.map(f64::to_bits))).collect()
+        };
+        assert_eq!(key(&a), key(&b));
+        assert_eq!((a.best, a.solved), (b.best, b.solved));
+        let pruned = a.pairs.iter().filter(|o| o.pruned).count();
+        assert!(pruned >= 5 && a.best == Some(0), "the long pairs are pruned: {:?}", key(&a));
+    }
 }
