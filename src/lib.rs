@@ -29,5 +29,6 @@ pub mod math;
 pub mod ocp;
 pub mod plan;
 pub mod plot;
+pub mod progress;
 pub mod robot;
 pub mod scan;

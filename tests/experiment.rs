@@ -403,3 +403,16 @@ fn every_command_takes_json() {
         assert!(leaves.iter().any(|l| l[0] == c), "command `{c}` is not in the --json list");
     }
 }
+
+/// `plan amc` ends its table with a count of the pairs by status and the winner, and takes
+/// `--quiet` (issue 14.7; the bar itself is drawn only on a terminal).
+#[test]
+fn plan_table_ends_with_a_status_summary() {
+    use super::common::run_cli;
+    let (c, o, e) = run_cli(&["plan", "amc", "nonorth3r", "--q0", "0.62753,1.01262,2.60279", "--quiet"]);
+    assert_eq!(c, 0, "{e}");
+    let last: Vec<&str> = o.lines().rev().take(3).collect();
+    assert!(last[0].starts_with("pairs by status: ") && last[0].contains("optimal "), "{o}");
+    assert!(o.contains("best: pair 0 with T = 1.42"), "{o}");
+    assert!(!e.contains('\u{1b}'), "no bar drawn into a pipe: {e}");
+}

@@ -187,3 +187,30 @@ pub fn parse_q_flag(robot: &Robot, s: &str, flag: &str, deg: bool) -> Result<Vec
     }
     Ok(q)
 }
+
+/// A progress bar on stderr counting `unit` (e.g. "pairs"), or `None` when `quiet` or when
+/// stderr is not a terminal (logs and pipes get no bar).
+pub fn progress_bar(unit: &str, quiet: bool) -> Option<indicatif::ProgressBar> {
+    use std::io::IsTerminal;
+    if quiet || !std::io::stderr().is_terminal() {
+        return None;
+    }
+    let b = indicatif::ProgressBar::new(0);
+    let style = indicatif::ProgressStyle::with_template(&format!(
+        "{{bar:40}} {{pos}}/{{len}} {unit}  {{elapsed_precise}}  ETA {{eta}}"
+    ))
+    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar());
+    b.set_style(style);
+    Some(b)
+}
+
+/// A library progress observer that drives `bar` (none without a bar).
+pub fn bar_progress(bar: &Option<indicatif::ProgressBar>) -> cuspidal::progress::Progress {
+    match bar.clone() {
+        Some(b) => cuspidal::progress::Progress::new(move |done, total| {
+            b.set_length(total as u64);
+            b.set_position(done as u64);
+        }),
+        None => Default::default(),
+    }
+}

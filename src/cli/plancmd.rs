@@ -52,6 +52,9 @@ pub struct MapOpts {
     /// Solve every 2 pi copy of a pair separately instead of shifting the solved one's result.
     #[arg(long)]
     pub no_copy_reuse: bool,
+    /// No progress bar (there is none either when stderr is not a terminal).
+    #[arg(long)]
+    pub quiet: bool,
 }
 
 impl MapOpts {
@@ -432,7 +435,8 @@ fn ptp_cmd(a: PtpArgs) -> Result<ExitCode> {
     let zt = parse_pose(&robot, a.to.as_ref(), a.to_q.as_ref(), "to", a.deg)?;
     let s = load_settings(&a.opts)?;
     let (map, cm) = build_map(&robot, &a.map, s.eps)?;
-    let opts = plan::PlanOptions { collision: cm, ..a.map.plan_options() };
+    let bar = progress_bar("pairs", a.map.quiet);
+    let opts = plan::PlanOptions { collision: cm, progress: bar_progress(&bar), ..a.map.plan_options() };
     let rep = plan::ptp_with(
         &robot,
         &z0,
@@ -442,6 +446,9 @@ fn ptp_cmd(a: PtpArgs) -> Result<ExitCode> {
         &s,
         &opts,
     )?;
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
     report_plan(&robot, &rep, &a.opts, &s, map.as_ref())
 }
 
@@ -450,7 +457,8 @@ fn amc_cmd(a: AmcArgs) -> Result<ExitCode> {
     let q0 = parse_q_flag(&robot, &a.q0, "--q0", a.deg)?;
     let s = load_settings(&a.opts)?;
     let (map, cm) = build_map(&robot, &a.map, s.eps)?;
-    let opts = plan::PlanOptions { collision: cm, ..a.map.plan_options() };
+    let bar = progress_bar("pairs", a.map.quiet);
+    let opts = plan::PlanOptions { collision: cm, progress: bar_progress(&bar), ..a.map.plan_options() };
     let rep = plan::amc_with(
         &robot,
         &q0,
@@ -459,6 +467,9 @@ fn amc_cmd(a: AmcArgs) -> Result<ExitCode> {
         &s,
         &opts,
     )?;
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
     report_plan(&robot, &rep, &a.opts, &s, map.as_ref())
 }
 
@@ -542,8 +553,19 @@ fn report_plan(
             None => println!("best: none (no pair is optimal)"),
         }
         println!("total {:.1} ms over {} pairs ({} OCPs solved)", rep.total_ms, rep.pairs.len(), rep.solved);
+        println!("{}", status_counts(rep));
     }
     Ok(if rep.best.is_some() { ExitCode::SUCCESS } else { ExitCode::from(1) })
+}
+
+/// One line counting the pairs by status, e.g. `pairs by status: optimal 6, not_connected 2`.
+fn status_counts(rep: &plan::PlanReport) -> String {
+    let mut counts: std::collections::BTreeMap<&str, usize> = Default::default();
+    for p in &rep.pairs {
+        *counts.entry(p.result.status.as_str()).or_default() += 1;
+    }
+    let parts: Vec<String> = counts.iter().map(|(k, n)| format!("{k} {n}")).collect();
+    format!("pairs by status: {}", parts.join(", "))
 }
 
 /// The joint path of the winner (dense re-integration) on the aspect map in the plane of the

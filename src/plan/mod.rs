@@ -99,6 +99,8 @@ pub struct PlanOptions {
     /// signed-distance rows and `optimal` requires the collision check at and between the
     /// verification substeps ([`ocp::solve_pair_with_collision`]). Default `None`.
     pub collision: Option<Arc<CollisionModel>>,
+    /// Progress observer, called with (pairs done, pairs in all) as pairs complete. Default none.
+    pub progress: crate::progress::Progress,
 }
 
 impl PartialEq for PlanOptions {
@@ -117,7 +119,13 @@ impl PartialEq for PlanOptions {
 
 impl Default for PlanOptions {
     fn default() -> Self {
-        PlanOptions { reuse_copies: true, copy_margin: 1e-3, prune: false, collision: None }
+        PlanOptions {
+            reuse_copies: true,
+            copy_margin: 1e-3,
+            prune: false,
+            collision: None,
+            progress: Default::default(),
+        }
     }
 }
 
@@ -254,6 +262,7 @@ pub fn plan_pairs_with(
         pairs.iter().map(|_| Mutex::new(None)).collect();
     let best_t = Mutex::new(f64::INFINITY);
     let solved = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
     let run_one = |index: usize, bound: f64| {
         let (q0, qt) = &pairs[index];
         let connected = &conns[index];
@@ -360,6 +369,7 @@ pub fn plan_pairs_with(
                             break;
                         }
                         run_one(batch[k], bound);
+                        opts.progress.report(done.fetch_add(1, Ordering::Relaxed) + 1, pairs.len());
                     });
                 }
             });
@@ -461,7 +471,10 @@ mod tests {
             let qt: Vec<f64> = q0.iter().map(|x| x + 4.0 + rng.random_range(0.0..1.0)).collect();
             pairs.push((q0.clone(), qt));
         }
-        let opts = PlanOptions { prune: true, ..Default::default() };
+        let seen = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+        let log = seen.clone();
+        let progress = crate::progress::Progress::new(move |d, t| log.lock().unwrap().push((d, t)));
+        let opts = PlanOptions { prune: true, progress, ..Default::default() };
         let s = OcpSettings::default();
         let run = |threads: usize| {
             let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
@@ -475,5 +488,10 @@ mod tests {
         assert_eq!((a.best, a.solved), (b.best, b.solved));
         let pruned = a.pairs.iter().filter(|o| o.pruned).count();
         assert!(pruned >= 5 && a.best == Some(0), "the long pairs are pruned: {:?}", key(&a));
+        // Progress: every pair reported once per run, each with the total.
+        let mut seen = seen.lock().unwrap().clone();
+        seen.sort_unstable();
+        let want: Vec<(usize, usize)> = (1..=pairs.len()).flat_map(|d| [(d, pairs.len()); 2]).collect();
+        assert_eq!(seen, want);
     }
 }
