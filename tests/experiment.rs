@@ -416,3 +416,24 @@ fn plan_table_ends_with_a_status_summary() {
     assert!(o.contains("best: pair 0 with T = 1.42"), "{o}");
     assert!(!e.contains('\u{1b}'), "no bar drawn into a pipe: {e}");
 }
+
+/// A negative or malformed value after an option is reported against that option (issue
+/// 15.18), never as "unexpected argument".
+#[test]
+fn bad_option_values_name_their_option() {
+    use super::common::run_cli;
+    let fam = "experiments/orth3r_family.toml";
+    let cases: &[(&[&str], &str)] = &[
+        (&["scan", "orth3r", "--eps", "-1"], "--eps"),
+        (&["scan", "orth3r", "--seed", "-1"], "--seed"),
+        (&["aspects", "orth3r", "--resolution", "-5"], "--resolution"),
+        (&["sweep", fam, "--shard", "-1/2"], "shard `-1/2`"),
+        (&["plan", "pair", "nonorth3r", "--q0", "1,2", "--qT", "1,2,3"], "--q0"),
+        (&["plan", "pair", "nonorth3r", "--q0", "1,2,3", "--qT", "1,2"], "--qT"),
+    ];
+    for (args, name) in cases {
+        let (c, _, e) = run_cli(args);
+        assert_eq!(c, 2, "{args:?}: {e}");
+        assert!(e.contains(name) && !e.contains("unexpected argument"), "{args:?}: {e}");
+    }
+}

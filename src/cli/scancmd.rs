@@ -500,7 +500,7 @@ pub struct SweepArgs {
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Deterministic slice `i/n` (0-based, e.g. `$SLURM_ARRAY_TASK_ID/$N`).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub shard: Option<String>,
     /// Keep the rows already in the output and compute only the missing ones.
     #[arg(long)]
