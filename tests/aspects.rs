@@ -387,7 +387,25 @@ fn oversized_grids_are_refused_with_an_estimate() {
     let big = AspectSettings { max_nodes: 1 << 31, ..AspectSettings::default() };
     let e = big.validate(4).unwrap_err().to_string();
     assert!(e.contains("max_nodes") && e.contains("GB"), "{e}");
-    AspectSettings { max_nodes: cuspidal::aspects::MAX_GRID_NODES, ..AspectSettings::default() }.validate(4).unwrap();
+    AspectSettings { max_nodes: cuspidal::aspects::MAX_GRID_NODES, ..AspectSettings::default() }
+        .validate(4)
+        .unwrap();
+    // certified mode: one subdivided cell of 8 levels on 4 axes is 2^32 subcells, refused before
+    // labelling (it allocated 4 GB per uncertain cell)
+    let cert = AspectSettings {
+        domain: Domain::Torus,
+        resolution: vec![4],
+        certified: true,
+        subdivision_levels: 8,
+        ..AspectSettings::default()
+    };
+    let t0 = std::time::Instant::now();
+    let Err(e) = GridMap::build(&crx, &cert) else { panic!("built") };
+    assert!(e.to_string().contains("--levels"), "{e}");
+    assert!(t0.elapsed().as_secs_f64() < 5.0);
+    // a small max_nodes stops the certified labelling once the subcells exceed it
+    let small = AspectSettings { resolution: vec![8], subdivision_levels: 2, max_nodes: 5000, ..cert };
+    assert!(matches!(GridMap::build(&crx, &small), Err(cuspidal::aspects::AspectError::TooLarge { .. })));
     // the default max_nodes keeps the defaults and the certified CRX map at resolution 16
     assert!(AspectSettings::default().max_nodes >= 1 << 28);
 }
@@ -395,7 +413,11 @@ fn oversized_grids_are_refused_with_an_estimate() {
 /// Issue 15 item 12: roadmap sizes are bounded (`--samples 100000000` used 3.7 GB).
 #[test]
 fn roadmap_sizes_are_bounded() {
-    let s = AspectSettings { sampler: Sampler::Roadmap, roadmap_samples: 100_000_000, ..AspectSettings::default() };
+    let s = AspectSettings {
+        sampler: Sampler::Roadmap,
+        roadmap_samples: 100_000_000,
+        ..AspectSettings::default()
+    };
     let e = s.validate(6).unwrap_err().to_string();
     assert!(e.contains("roadmap_samples") && e.contains("--samples") && e.contains("GB"), "{e}");
     let s = AspectSettings { sampler: Sampler::Roadmap, roadmap_k: 100_000, ..AspectSettings::default() };
@@ -407,7 +429,8 @@ fn roadmap_sizes_are_bounded() {
     };
     ok.validate(6).unwrap();
     let t0 = std::time::Instant::now();
-    let (code, _, err) = crate::common::run_cli(&["aspects", "orth3r", "--roadmap", "--samples", "100000000"]);
+    let (code, _, err) =
+        crate::common::run_cli(&["aspects", "orth3r", "--roadmap", "--samples", "100000000"]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("roadmap_samples"), "{err}");
     assert!(t0.elapsed().as_secs_f64() < 10.0);
@@ -436,8 +459,14 @@ fn workspace_section_checks_the_robot_and_its_sizes_first() {
         let e = workspace::check_sizes(256, w).unwrap_err().to_string();
         assert!(e.contains("width"), "{e}");
         let png = std::env::temp_dir().join(format!("cuspidal_ws_w{w}_{}.png", std::process::id()));
-        let (code, _, err) =
-            crate::common::run_cli(&["workspace", "orth3r", "--png", png.to_str().unwrap(), "--width", &w.to_string()]);
+        let (code, _, err) = crate::common::run_cli(&[
+            "workspace",
+            "orth3r",
+            "--png",
+            png.to_str().unwrap(),
+            "--width",
+            &w.to_string(),
+        ]);
         assert_eq!(code, 2, "{err}");
         assert!(err.contains("width"), "{err}");
     }

@@ -424,10 +424,20 @@ fn opposite_det_signs_are_infeasible_before_any_solve() {
 /// Every violation prints in plain language (Display), the joint named 1-based, no `None`.
 #[test]
 fn violations_display_in_plain_language() {
-    let b = ocp::BoundaryViolation { family: Family::Singularity, node: 50, joint: None, amount: 0.1502, pair: None };
+    let b = ocp::BoundaryViolation {
+        family: Family::Singularity,
+        node: 50,
+        joint: None,
+        amount: 0.1502,
+        pair: None,
+    };
     assert_eq!(b.to_string(), "at qT (node 50): s det(D J) is below eps by 1.502e-1");
-    let t = ocp::BoundaryViolation { family: Family::Torque, node: 0, joint: Some(1), amount: 3.1, pair: None };
-    assert_eq!(t.to_string(), "at q0 (node 0): the torque of joint 2 at rest exceeds its limit by 3.100e0 N m");
+    let t =
+        ocp::BoundaryViolation { family: Family::Torque, node: 0, joint: Some(1), amount: 3.1, pair: None };
+    assert_eq!(
+        t.to_string(),
+        "at q0 (node 0): the torque of joint 2 at rest exceeds its limit by 3.100e0 N m"
+    );
     let c = ocp::BoundaryViolation {
         family: Family::Collision,
         node: 0,
@@ -436,7 +446,13 @@ fn violations_display_in_plain_language() {
         pair: Some("link 1 capsule 0 / obstacle `ball`".into()),
     };
     assert!(c.to_string().contains("link 1 capsule 0 / obstacle `ball` is closer"), "{c}");
-    let v = ocp::Violated { family: Family::Torque, max_violation: 0.012, rows: 3, nodes: vec![4, 5, 6], pairs: vec![] };
+    let v = ocp::Violated {
+        family: Family::Torque,
+        max_violation: 0.012,
+        rows: 3,
+        nodes: vec![4, 5, 6],
+        pairs: vec![],
+    };
     assert_eq!(v.to_string(), "torque limit: 3 rows violated (max 1.200e-2) at nodes/intervals [4, 5, 6]");
     for s in [b.to_string(), t.to_string(), c.to_string(), v.to_string()] {
         assert!(!s.contains("None") && !s.contains("Some(") && !s.contains("Singularity"), "{s}");
@@ -455,8 +471,17 @@ fn ocp_sizes_have_upper_limits() {
     let s = OcpSettings { verify_substeps: 10_000_000, ..OcpSettings::default() };
     assert!(matches!(s.validate(), Err(ocp::SettingsError::TooLarge { field: "verify_substeps", .. })));
     let t0 = std::time::Instant::now();
-    let (code, _, err) =
-        crate::common::run_cli(&["plan", "pair", "orth3r", "--q0", "0,-1,1", "--qT", "0.5,-0.8,1.3", "--nodes", "100000000"]);
+    let (code, _, err) = crate::common::run_cli(&[
+        "plan",
+        "pair",
+        "orth3r",
+        "--q0",
+        "0,-1,1",
+        "--qT",
+        "0.5,-0.8,1.3",
+        "--nodes",
+        "100000000",
+    ]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("nodes") && err.contains("2000"), "{err}");
     assert!(t0.elapsed().as_secs_f64() < 10.0);

@@ -37,7 +37,7 @@ use crate::kinematics;
 use crate::robot::{Robot, MAX_JOINTS};
 use rayon::prelude::*;
 use std::f64::consts::PI;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::OnceLock;
 use std::time::Instant;
 
@@ -196,6 +196,11 @@ impl GridMap {
         }
         let m = if settings.certified { 1usize << settings.subdivision_levels } else { 1 };
         let mk = m.pow(k as u32);
+        // certified mode: even one subdivided cell must fit (levels 8 on 4 axes: 2^32 subcells)
+        let one_mixed = total + if settings.certified { mk as u128 } else { 0 };
+        if one_mixed > settings.max_nodes as u128 || one_mixed > MAX_GRID_NODES as u128 {
+            return Err(too_large(&axes, one_mixed, settings, true));
+        }
         let mut sub_strides = vec![1usize; k];
         for a in (0..k - 1).rev() {
             sub_strides[a] = sub_strides[a + 1] * m;
@@ -447,6 +452,10 @@ impl GridMap {
         let m = self.m;
         let mk = self.mk;
         let evals = AtomicU64::new(0);
+        // subdivided cells kept so far; labelling stops once they exceed max_nodes
+        let kept = AtomicU64::new(0);
+        let over = AtomicBool::new(false);
+        let limit = (self.settings.max_nodes as u128).min(MAX_GRID_NODES as u128);
         let mut labels = vec![0u8; self.n_cells];
         let this = &*self;
         let n = this.robot.dof();
@@ -467,6 +476,9 @@ impl GridMap {
                     r[ax.joint] = 0.5 * ax.h;
                 }
                 for (j, o) in out.iter_mut().enumerate() {
+                    if over.load(Ordering::Relaxed) {
+                        break;
+                    }
                     coords[inner] = j;
                     let mut x = [0.0; MAX_JOINTS];
                     for a in 0..k {
@@ -493,6 +505,10 @@ impl GridMap {
                             } else if pos + neg == 0 {
                                 BLOCKED
                             } else {
+                                let c = kept.fetch_add(1, Ordering::Relaxed) as u128 + 1;
+                                if this.n_cells as u128 + c * mk as u128 > limit {
+                                    over.store(true, Ordering::Relaxed);
+                                }
                                 mixed.push(((row * ni + j) as u32, sub));
                                 MIXED
                             }
@@ -506,7 +522,8 @@ impl GridMap {
         self.labels = labels;
         let count: usize = rows.iter().map(|r| r.len()).sum();
         let total = self.n_cells as u128 + (count as u128) * (mk as u128);
-        if total > self.settings.max_nodes as u128 || total > MAX_GRID_NODES as u128 {
+        if over.into_inner() || total > limit {
+            // with `over`, labelling stopped early: `total` is a lower bound
             return Err(too_large(&self.axes, total, &self.settings, true));
         }
         self.mixed = Vec::with_capacity(count);

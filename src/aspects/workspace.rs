@@ -193,10 +193,7 @@ pub fn check_sizes(res: usize, width: usize) -> Result<(), AspectError> {
     if res > RESOLUTION_RANGE.1 {
         return Err(AspectError::InvalidSetting {
             field: "resolution".into(),
-            msg: format!(
-                "grid cells per joint must be at most {}, got {res}",
-                RESOLUTION_RANGE.1
-            ),
+            msg: format!("grid cells per joint must be at most {}, got {res}", RESOLUTION_RANGE.1),
         });
     }
     Ok(())

@@ -23,6 +23,6 @@ pub mod rnea;
 pub mod spatial;
 
 pub use rnea::{
-    check_sizes, forward_dynamics, friction_torques, gravity_torques, inverse_dynamics, inverse_dynamics_derivatives,
-    mass_matrix, try_inverse_dynamics,
+    check_sizes, forward_dynamics, friction_torques, gravity_torques, inverse_dynamics,
+    inverse_dynamics_derivatives, mass_matrix, try_inverse_dynamics,
 };

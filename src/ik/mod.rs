@@ -55,7 +55,12 @@ pub const COPY_BYTES: usize = 136;
 
 impl Default for IkSettings {
     fn default() -> Self {
-        IkSettings { tol_residual: 1e-10, tol_dedupe: 1e-6, max_polish_iter: 30, max_copies: DEFAULT_MAX_COPIES }
+        IkSettings {
+            tol_residual: 1e-10,
+            tol_dedupe: 1e-6,
+            max_polish_iter: 30,
+            max_copies: DEFAULT_MAX_COPIES,
+        }
     }
 }
 
@@ -646,7 +651,8 @@ pub fn candidate_pairs(
     for (i, (ka, s)) in a.iter().enumerate().filter(|_| bound > settings.max_copies as u128) {
         let start = if same { i + 1 } else { 0 };
         if s.sign != 0 {
-            count += b.iter().skip(start).filter(|(kb, t)| t.sign == s.sign && !(same && ka == kb)).count() as u128;
+            count += b.iter().skip(start).filter(|(kb, t)| t.sign == s.sign && !(same && ka == kb)).count()
+                as u128;
         }
     }
     if count > settings.max_copies as u128 {

@@ -481,10 +481,7 @@ mod tests {
         for (name, f) in entries {
             let err = std::panic::catch_unwind(|| f(&crx, &[0.1, 0.2, 0.3])).unwrap_err();
             let msg = err.downcast_ref::<String>().cloned().unwrap_or_default();
-            assert!(
-                msg.contains("configuration has 3 values") && msg.contains("6 joints"),
-                "{name}: {msg}"
-            );
+            assert!(msg.contains("configuration has 3 values") && msg.contains("6 joints"), "{name}: {msg}");
         }
     }
 

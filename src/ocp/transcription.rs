@@ -222,7 +222,12 @@ impl std::fmt::Display for BoundaryViolation {
         write!(f, "at {at} (node {}): ", self.node)?;
         match self.family {
             Family::Torque => match self.joint {
-                Some(j) => write!(f, "the torque of joint {} at rest exceeds its limit by {:.3e} N m", j + 1, self.amount),
+                Some(j) => write!(
+                    f,
+                    "the torque of joint {} at rest exceeds its limit by {:.3e} N m",
+                    j + 1,
+                    self.amount
+                ),
                 None => write!(f, "a torque at rest exceeds its limit by {:.3e} N m", self.amount),
             },
             Family::Singularity => write!(f, "s det(D J) is below eps by {:.3e}", self.amount),
