@@ -269,7 +269,13 @@ fn eps_above_the_boundary_manipulability_is_infeasible_without_solving() {
         ocp::solve_pair(&r, &[0.0, -1.0, 1.0], &other_goal, Connection::Straight, &OcpSettings::default())
             .unwrap();
     assert_eq!(other.status, OcpStatus::Infeasible);
-    assert!(other.boundary.iter().any(|b| b.family == Family::Singularity && b.node == 50));
+    // found before the boundary check: the det J signs differ (issue 14 item 6)
+    assert!(
+        matches!(other.reason, Some(ocp::Infeasibility::OppositeDetSigns { det_q0, det_qt }) if det_q0 > 0.0 && det_qt < 0.0),
+        "{:?}",
+        other.reason
+    );
+    assert_eq!(other.iterations, 0);
 }
 
 #[test]
