@@ -437,3 +437,22 @@ fn bad_option_values_name_their_option() {
         assert!(e.contains(name) && !e.contains("unexpected argument"), "{args:?}: {e}");
     }
 }
+
+/// `plan pair` between configurations of opposite det J signs says so in plain language
+/// (issue 14.6), with no Rust Debug text.
+#[test]
+fn plan_pair_across_a_singularity_says_why_in_plain_words() {
+    use super::common::run_cli;
+    let (c, o, e) = run_cli(&[
+        "plan",
+        "pair",
+        "nonorth3r",
+        "--q0",
+        "0.62753,1.01262,2.60279",
+        "--qT",
+        "2.935,2.483,0.668",
+    ]);
+    assert_eq!(c, 1, "{e}");
+    assert!(o.contains("opposite det J signs") && o.contains("no singularity-free motion exists"), "{o}");
+    assert!(!o.contains("Some(") && !o.contains("None") && !o.contains("Singularity at node"), "{o}");
+}

@@ -278,29 +278,14 @@ fn print_human(r: &OcpResult) {
     }
     println!("iterations  {} QPs, {} accepted steps", r.iterations, r.accepted_steps);
     println!("solve time  {:.1} ms ({:.1} ms in clarabel)", r.solve_ms, r.qp_ms);
+    if let Some(w) = &r.reason {
+        println!("reason      {w}");
+    }
     for b in &r.boundary {
-        println!(
-            "boundary    {:?} at node {} (joint {:?}{}) violated by {:.3e}",
-            b.family,
-            b.node,
-            b.joint,
-            b.pair.as_ref().map(|p| format!(", pair {p}")).unwrap_or_default(),
-            b.amount
-        );
+        println!("boundary    {b}");
     }
     for v in &r.violated {
-        println!(
-            "violated    {:?}: {} rows, max {:.3e}, at nodes/intervals {:?}{}",
-            v.family,
-            v.rows,
-            v.max_violation,
-            v.nodes,
-            if v.pairs.is_empty() {
-                String::new()
-            } else {
-                format!(", blocking pairs: {}", v.pairs.join("; "))
-            }
-        );
+        println!("violated    {v}");
     }
     if let Some(v) = &r.verification {
         println!(

@@ -343,7 +343,7 @@ fn print_plan(plan: Option<&WitnessPlan>) {
         );
     }
     for b in &r.boundary {
-        println!("                 boundary {:?} at node {} violated by {:.3e}", b.family, b.node, b.amount);
+        println!("                 boundary {b}");
     }
 }
 
