@@ -65,6 +65,20 @@ const LENGTH_TOL: f64 = 1e-10;
 /// A critical value of the quartic below this fraction of its term magnitude is a candidate
 /// double root.
 const NEAR_ROOT_TOL: f64 = 1e-10;
+/// A solution with `|det Jv|` below this fraction of `scale^3` sits at a fold: its partner of
+/// the other det J sign is searched along the null direction of `Jv`.
+const FOLD_DET: f64 = 1e-6;
+/// Offsets (rad) along the null direction from which the fold partner is searched.
+const FOLD_STEPS: [f64; 4] = [1e-7, 1e-6, 1e-5, 1e-4];
+/// Residual (fraction of the robot's size) to which fold solutions are polished.
+const FOLD_RESIDUAL: f64 = 1e-15;
+/// Residual (fraction of the robot's size) a clustered solution must reach under tight
+/// polishing to count as a root.
+const FOLD_ACCEPT: f64 = 1e-13;
+/// Solutions at a fold closer than this (rad, torus sup-distance) are one multiple root.
+pub const RESOLVE: f64 = 1e-7;
+/// A fold partner is at most this far (rad, torus sup-distance) from its solution.
+const FOLD_REACH: f64 = 1e-3;
 /// `|cos| <= 1 + this` is clamped to 1 (tangent, double solution).
 const COS_SLACK: f64 = 1e-8;
 
@@ -130,6 +144,11 @@ pub struct ThreeRSolutions {
     /// Distinct solutions (rad), wrapped to `(-pi, pi]`, each with residual at most
     /// [`IkSettings::tol_residual`].
     pub q: Vec<[f64; 3]>,
+    /// Multiplicity of each solution (same order as `q`): 1 for a simple root; 2 (3) for a
+    /// double (triple, at a cusp) root whose roots cannot be told apart in double precision
+    /// (a cluster narrower than [`RESOLVE`] rad at `det J` ~ 0), reported once. Real
+    /// solutions counted with multiplicity are even in number and at most 4.
+    pub multiplicity: Vec<u8>,
     /// Set when the target is unreachable or has infinitely many solutions.
     pub note: Option<Note>,
 }
@@ -375,6 +394,62 @@ impl ThreeR {
         note
     }
 
+    /// Collapse clusters of fold solutions narrower than [`RESOLVE`] (roots of one multiple
+    /// root that double precision cannot separate: at distance `d` from a double root the
+    /// residual is ~`d^2`, so roots closer than ~1e-7 rad are indistinguishable) into one
+    /// solution, and return every solution's multiplicity, chosen so that the total is even
+    /// (the real roots of the real degree-4 equation in `theta_3`, counted with
+    /// multiplicity, are even in number).
+    /// A fold solution left `unsplit` (its partner search found only itself) is a double root
+    /// on its own.
+    fn collapse_clusters(&self, q: &mut Vec<[f64; 3]>, det: &[f64], unsplit: &[bool]) -> Vec<u8> {
+        let n = q.len();
+        let fold = FOLD_DET * self.scale.powi(3);
+        let mut group: Vec<usize> = (0..n).collect();
+        for i in 0..n {
+            for j in 0..i {
+                if det[i].abs() <= fold && det[j].abs() <= fold && torus_distance(&q[i], &q[j]) <= RESOLVE {
+                    let g = group[j];
+                    let old = group[i];
+                    group.iter_mut().filter(|x| **x == old).for_each(|x| *x = g);
+                }
+            }
+        }
+        let size = |i: usize| group.iter().filter(|&&g| g == group[i]).count();
+        let reps: Vec<usize> = (0..n).filter(|&i| group[i] == i).collect();
+        // A cluster is a multiple root (2, or 3 at a cusp); a lone unsplit fold solution is a
+        // double root or a simple root whose partner lies farther than the search reached (1 or
+        // 2). Of the assignments whose total is even and at most 4, the one with the most
+        // double roots is taken, the lone solutions closest to the fold first.
+        let mut lone: Vec<usize> =
+            (0..reps.len()).filter(|&k| size(reps[k]) == 1 && unsplit[reps[k]]).collect();
+        lone.sort_by(|&a, &b| det[reps[a]].abs().total_cmp(&det[reps[b]].abs()));
+        let base: Vec<u8> = reps.iter().map(|&i| if size(i) > 1 { 2 } else { 1 }).collect();
+        let mut best: Option<(usize, Vec<u8>)> = None;
+        for doubles in (0..=lone.len()).rev() {
+            for cusp in [false, true] {
+                let mut m = base.clone();
+                for &k in &lone[..doubles] {
+                    m[k] = 2;
+                }
+                if cusp {
+                    match (0..reps.len()).find(|&k| size(reps[k]) > 1) {
+                        Some(k) => m[k] = 3,
+                        None => continue,
+                    }
+                }
+                let total: usize = m.iter().map(|&x| x as usize).sum();
+                if total % 2 == 0 && total <= 4 && best.is_none() {
+                    best = Some((doubles, m));
+                }
+            }
+        }
+        let mult = best.map(|b| b.1).unwrap_or(base);
+        let out_q: Vec<[f64; 3]> = reps.iter().map(|&i| q[i]).collect();
+        *q = out_q;
+        mult
+    }
+
     /// Every solution (rad, wrapped to `(-pi, pi]`, distinct at `settings.tol_dedupe`) that
     /// puts the tool point of `robot` at the world point `p` (m) with residual at most
     /// `settings.tol_residual` (m). `robot` must be the robot this geometry was built from.
@@ -384,6 +459,7 @@ impl ThreeR {
         let target = Target::Position(*p);
         let mut q_out: Vec<[f64; 3]> = Vec::with_capacity(cand.len());
         let mut res_out: Vec<f64> = Vec::with_capacity(cand.len());
+        let mut det_out: Vec<f64> = Vec::with_capacity(cand.len());
         for th in &cand {
             let mut q = [0.0; 3];
             for k in 0..3 {
@@ -396,26 +472,137 @@ impl ThreeR {
             for x in q.iter_mut() {
                 *x = wrap_to_pi(*x);
             }
-            match q_out.iter().position(|o| torus_distance(o, &q) <= settings.tol_dedupe) {
+            // Two polished candidates are one solution when they coincide and lie on the same
+            // side of the singular surface. Close candidates with opposite det J signs are the
+            // two distinct roots of a near double root (a fold), however close: merging them
+            // would lose one.
+            let det = crate::kinematics::det_j(robot, &q);
+            let same = |o: &[f64; 3], d: f64| torus_distance(o, &q) <= settings.tol_dedupe && d * det >= 0.0;
+            match q_out.iter().zip(&det_out).position(|(o, &d)| same(o, d)) {
                 Some(i) => {
                     if r < res_out[i] {
                         q_out[i] = q;
                         res_out[i] = r;
+                        det_out[i] = det;
                     }
                 }
                 None => {
                     q_out.push(q);
                     res_out.push(r);
+                    det_out.push(det);
                 }
             }
         }
+        // A near double root whose two roots the quartic could not separate (it touches zero
+        // without a sign change at rounding level) gives one candidate at the fold. Its
+        // partner, when one exists, lies on the other side of the fold along the null
+        // direction of Jv: search it there. On the fold itself (a true double root) the search
+        // finds the solution again, and it stays one solution.
+        let scale = self.scale.powi(3);
+        // Next to a fold the residual is quadratic in the distance to the root: residual 1e-10
+        // still allows ~1e-5 rad. Fold solutions are polished on to rounding level first.
+        let tight =
+            IkSettings { tol_residual: FOLD_RESIDUAL * self.scale, max_polish_iter: 100, ..settings.clone() };
+        for i in 0..q_out.len() {
+            if det_out[i].abs() > FOLD_DET * scale {
+                continue;
+            }
+            let mut q = q_out[i];
+            let _ = newton::polish(robot, &target, &mut q, &tight);
+            let r = newton::residual(robot, &target, &q);
+            if r < res_out[i] {
+                q.iter_mut().for_each(|x| *x = wrap_to_pi(*x));
+                q_out[i] = q;
+                res_out[i] = r;
+                det_out[i] = crate::kinematics::det_j(robot, &q);
+            }
+        }
+        // Fold solutions whose partner was not found: both roots lie closer than double
+        // precision resolves, and the solution is a double root.
+        let mut unsplit = vec![false; q_out.len()];
+        for i in 0..q_out.len() {
+            if det_out[i].abs() > FOLD_DET * scale {
+                continue;
+            }
+            unsplit[i] = true;
+            let jv = crate::kinematics::jacobian(robot, &q_out[i]).fixed_view::<3, 3>(0, 0).into_owned();
+            let svd = jv.svd(false, true);
+            let Some(vt) = svd.v_t else { continue };
+            let k = svd.singular_values.imin();
+            let n = vt.row(k).transpose();
+            'split: for t in FOLD_STEPS {
+                for sgn in [1.0, -1.0] {
+                    let mut q = q_out[i];
+                    for j in 0..3 {
+                        q[j] += sgn * t * n[j];
+                    }
+                    if newton::polish(robot, &target, &mut q, settings).is_none() {
+                        continue;
+                    }
+                    let _ = newton::polish(robot, &target, &mut q, &tight);
+                    let r = newton::residual(robot, &target, &q);
+                    q.iter_mut().for_each(|x| *x = wrap_to_pi(*x));
+                    let det = crate::kinematics::det_j(robot, &q);
+                    let root = r <= FOLD_ACCEPT * self.scale;
+                    let d = torus_distance(&q, &q_out[i]);
+                    // A partner closer than RESOLVE is the same unresolvable double root.
+                    if root && det * det_out[i] < 0.0 && d > RESOLVE && d <= FOLD_REACH {
+                        if !q_out
+                            .iter()
+                            .zip(&det_out)
+                            .any(|(o, &d)| torus_distance(o, &q) <= settings.tol_dedupe && d * det >= 0.0)
+                        {
+                            q_out.push(q);
+                            res_out.push(r);
+                            det_out.push(det);
+                        }
+                        unsplit[i] = false;
+                        break 'split;
+                    }
+                }
+            }
+        }
+        // Inside a cluster of close solutions (a near double or triple root), a candidate that
+        // Newton cannot take to rounding level is no root: the residual of a point next to a
+        // fold or cusp is quadratic or cubic in its distance, so it passed `tol_residual`
+        // without being a solution. Tightly polished candidates that met are one.
+        let n0 = q_out.len();
+        unsplit.resize(n0, false);
+        let mut keep = vec![true; n0];
+        for i in 0..n0 {
+            let clustered = (0..n0).any(|j| j != i && torus_distance(&q_out[i], &q_out[j]) <= FOLD_REACH);
+            if clustered && res_out[i] > FOLD_ACCEPT * self.scale {
+                keep[i] = false;
+            }
+            for j in 0..i {
+                if keep[j] && keep[i] && torus_distance(&q_out[i], &q_out[j]) <= 1e-12 {
+                    keep[i] = false;
+                }
+            }
+        }
+        let mut k = 0;
+        q_out.retain(|_| {
+            k += 1;
+            keep[k - 1]
+        });
+        let mut k = 0;
+        det_out.retain(|_| {
+            k += 1;
+            keep[k - 1]
+        });
+        let mut k = 0;
+        unsplit.retain(|_| {
+            k += 1;
+            keep[k - 1]
+        });
+        let multiplicity = self.collapse_clusters(&mut q_out, &det_out, &unsplit);
         if q_out.is_empty() && note.is_none() {
             note = Some(Note::Unreachable);
         }
         if !q_out.is_empty() && note == Some(Note::Unreachable) {
             note = None;
         }
-        ThreeRSolutions { q: q_out, note }
+        ThreeRSolutions { q: q_out, multiplicity, note }
     }
 }
 
@@ -443,6 +630,7 @@ pub fn solve_3r(robot: &Robot, p: &Vector3<f64>, settings: &IkSettings) -> Three
         Some(g) => g.solve(robot, p, settings),
         None => ThreeRSolutions {
             q: Vec::new(),
+            multiplicity: Vec::new(),
             note: Some(Note::SelfMotion(format!("not a 3-joint robot ({} joints)", robot.dof()))),
         },
     }
@@ -683,10 +871,13 @@ fn poly_real_roots(c: &[f64], bound: f64, near: bool, out: &mut [f64; 8]) -> usi
             pts[np] = bound;
             np += 1;
             let mut n = 0;
-            let mut f_prev = horner(c, pts[0]).0;
+            let mut f = [0.0; 10];
+            for (fk, &x) in f.iter_mut().zip(&pts[..np]) {
+                *fk = horner(c, x).0;
+            }
             for k in 1..np {
                 let (lo, hi) = (pts[k - 1], pts[k]);
-                let f_hi = horner(c, hi).0;
+                let (f_prev, f_hi) = (f[k - 1], f[k]);
                 if f_prev == 0.0 {
                     if n < out.len() {
                         out[n] = lo;
@@ -697,14 +888,19 @@ fn poly_real_roots(c: &[f64], bound: f64, near: bool, out: &mut [f64; 8]) -> usi
                     n += 1;
                 }
                 if near && k < np - 1 && f_hi != 0.0 {
-                    // hi is a critical point: a near-zero critical value is a candidate double root.
-                    if f_hi.abs() <= NEAR_ROOT_TOL * term_scale(c, hi) && n < out.len() {
+                    // hi is a critical point: a near-zero critical value is a candidate double
+                    // root only where the polynomial touches zero without crossing it (same sign
+                    // on both sides). Between two sign changes the critical point is the
+                    // extremum separating two simple roots, both found above: it is no root,
+                    // and polishing it would give a phantom third solution between them.
+                    let touches = f_prev * f_hi > 0.0 && f[k + 1] * f_hi > 0.0;
+                    if touches && f_hi.abs() <= NEAR_ROOT_TOL * term_scale(c, hi) && n < out.len() {
                         out[n] = hi;
                         n += 1;
                     }
                 }
-                f_prev = f_hi;
             }
+            let f_prev = f[np - 1];
             if f_prev == 0.0 && n < out.len() {
                 out[n] = pts[np - 1];
                 n += 1;
@@ -830,5 +1026,136 @@ mod tests {
             });
             println!("{name}: ik::solve {t_solve:.3} us, solve_3r {t_3r:.3} us, candidates {t_cand:.3} us");
         }
+    }
+
+    fn r_scale(r: &Robot) -> f64 {
+        ThreeR::new(r).unwrap().scale
+    }
+
+    /// A random standard-DH position robot with continuous joints.
+    fn random_3r(rng: &mut rand_chacha::ChaCha8Rng) -> Robot {
+        let mut text = String::from("name = \"random3r\"\ntask = \"position\"\nconvention = \"dh\"\n");
+        for _ in 0..3 {
+            text.push_str(&format!(
+                "[[joints]]\na = {}\nd = {}\nalpha = {}\ncontinuous = true\nqd_max = 2.0\nqdd_max = 10.0\n\
+                 jerk_max = 100.0\ntau_max = 300.0\nmass = 5.0\ncom = [0.0, 0.0, 0.0]\n\
+                 inertia = [0.03, 0.0, 0.0, 0.03, 0.0, 0.03]\n",
+                rng.random_range(0.2..1.5),
+                rng.random_range(-1.0..1.5),
+                rng.random_range(-3.0..3.0)
+            ));
+        }
+        crate::robot::file::RobotFile::parse(&text, "random3r.toml").unwrap().build("random3r.toml").unwrap()
+    }
+
+    /// Issue 16.2: the reported case, a standard-DH robot `a = (1, 1.2, 0.8)`,
+    /// `d = (0, 1.5, 0)`, `alpha = (-pi/2, pi/2, 0)`: two genuine solutions 1e-5 rad apart
+    /// (det J = +-1.77e-5) and no third one between them.
+    #[test]
+    fn no_phantom_solution_between_a_near_double_root() {
+        let mut text = String::from("name = \"phantom\"\ntask = \"position\"\nconvention = \"dh\"\n");
+        for (a, d, alpha) in [(1.0, 0.0, "-pi/2"), (1.2, 1.5, "pi/2"), (0.8, 0.0, "0")] {
+            text.push_str(&format!(
+                "[[joints]]\na = {a}\nd = {d}\nalpha = \"{alpha}\"\ncontinuous = true\nqd_max = 2.0\n\
+                 qdd_max = 10.0\njerk_max = 100.0\ntau_max = 300.0\nmass = 5.0\ncom = [0.0, 0.0, 0.0]\n\
+                 inertia = [0.03, 0.0, 0.0, 0.03, 0.0, 0.03]\n"
+            ));
+        }
+        let r = crate::robot::file::RobotFile::parse(&text, "p.toml").unwrap().build("p.toml").unwrap();
+        let q = [-2.274713685292257, -3.17228385154658, 7.7217499445792805];
+        let p = kinematics::fk(&r, &q).pos;
+        let sols = solve_3r(&r, &p, &IkSettings::default());
+        assert_eq!(sols.q.len(), 4, "{:?}", sols.q);
+        let dets: Vec<f64> = sols.q.iter().map(|s| kinematics::det_j(&r, s)).collect();
+        let close: Vec<usize> = (0..4).filter(|&i| dets[i].abs() < 1e-4).collect();
+        assert_eq!(close.len(), 2, "{dets:?}");
+        assert!(dets[close[0]] * dets[close[1]] < 0.0, "the pair of a fold has both signs: {dets:?}");
+    }
+
+    /// Property (issue 16.2): over random 3R robots and poses walked onto `det J = 0` and moved
+    /// off it by 1e-9..1e-4 rad, the solver returns at most 4 solutions, an even number, the
+    /// generating configuration among them, every multi-start reference solution, and no two
+    /// solutions closer than 1e-3 rad with the same det J sign (the two solutions of a near
+    /// double root lie on both sides of the fold; a third candidate between them is a phantom).
+    #[test]
+    fn near_double_roots_never_give_phantom_solutions() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(16);
+        let settings = IkSettings::default();
+        let (mut poses, mut near_pairs, mut multiple) = (0, 0, 0);
+        for _ in 0..150 {
+            let r = random_3r(&mut rng);
+            for _ in 0..4 {
+                let mut q: Vec<f64> = (0..3).map(|_| rng.random_range(-PI..PI)).collect();
+                // Newton onto det J = 0 along its gradient (finite differences).
+                let mut on = false;
+                for _ in 0..60 {
+                    let d = kinematics::det_j(&r, &q);
+                    if d.abs() < 1e-13 {
+                        on = true;
+                        break;
+                    }
+                    let g: Vec<f64> = (0..3)
+                        .map(|k| {
+                            let mut qp = q.clone();
+                            qp[k] += 1e-7;
+                            (kinematics::det_j(&r, &qp) - d) / 1e-7
+                        })
+                        .collect();
+                    let g2: f64 = g.iter().map(|x| x * x).sum();
+                    if g2 < 1e-12 {
+                        break;
+                    }
+                    for k in 0..3 {
+                        q[k] -= d * g[k] / g2;
+                    }
+                }
+                if !on {
+                    continue;
+                }
+                let step = 10f64.powf(rng.random_range(-9.0..-4.0));
+                for x in q.iter_mut() {
+                    *x += step * rng.random_range(-1.0..1.0);
+                }
+                let p = kinematics::fk(&r, &q).pos;
+                let sols = solve_3r(&r, &p, &settings);
+                poses += 1;
+                let ctx = format!("robot {:?}, q {q:?}, solutions {:?}", r.dh, sols.q);
+                let total: usize = sols.multiplicity.iter().map(|&m| m as usize).sum();
+                assert_eq!(sols.multiplicity.len(), sols.q.len());
+                assert!(total <= 4 && total % 2 == 0, "{:?} {ctx}", sols.multiplicity);
+                multiple += sols.multiplicity.iter().filter(|&&m| m > 1).count();
+                assert!(sols.q.iter().any(|s| crate::math::torus_distance(s, &q) < 1e-6), "{ctx}");
+                for i in 0..sols.q.len() {
+                    for j in i + 1..sols.q.len() {
+                        if crate::math::torus_distance(&sols.q[i], &sols.q[j]) < 1e-3 {
+                            near_pairs += 1;
+                            let (a, b) =
+                                (kinematics::det_j(&r, &sols.q[i]), kinematics::det_j(&r, &sols.q[j]));
+                            assert!(a * b < 0.0, "two close solutions of one sign: {a:e} {b:e}; {ctx}");
+                        }
+                    }
+                }
+                let reference =
+                    crate::ik::newton::reference_solutions(&r, &Target::Position(p), 64, poses as u64, 1e-6);
+                // The reference accepts residual 1e-10, which next to a fold (residual
+                // quadratic in the distance) allows ~1e-5 rad: there a reference point matches
+                // the nearest solution within 1e-4 rad when that solution is at the fold.
+                let fold = FOLD_DET * r_scale(&r).powi(3) * 10.0;
+                for rq in &reference {
+                    let (d, s) = sols
+                        .q
+                        .iter()
+                        .map(|s| (crate::math::torus_distance(s, rq), s))
+                        .fold((f64::MAX, &sols.q[0]), |a, b| if b.0 < a.0 { b } else { a });
+                    let at_fold = kinematics::det_j(&r, s).abs() < fold;
+                    assert!(
+                        d < 1e-6 || (d < 1e-4 && at_fold),
+                        "reference solution {rq:?} missed ({d:e}); {ctx}"
+                    );
+                }
+            }
+        }
+        println!("{poses} poses, {near_pairs} near pairs, {multiple} multiple roots");
+        assert!(poses >= 300 && near_pairs >= 100, "{poses} poses, {near_pairs} near pairs");
     }
 }
