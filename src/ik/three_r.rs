@@ -34,10 +34,14 @@
 //! quartic in `x`; `phi` is chosen among 8 angles so that `|F(phi + pi)|`, the leading coefficient,
 //! is largest: no root sits at `x = infinity`, and `theta_3 = pi` is not special. Real roots are
 //! isolated between the critical points of the quartic (found recursively from its derivatives)
-//! and refined by safeguarded Newton; a critical point where the quartic nearly vanishes is kept
-//! as a candidate double root. Back-substitution solves E1, E2 for `(c2, s2)`, then
-//! `theta_1 = atan2(v x p0, v . p0)` in the plane normal to axis 1. Every candidate is
-//! Newton-polished on the full position equations ([`newton::polish`]) and kept only if its
+//! and refined by safeguarded Newton. Roots separated only by critical values at the quartic's
+//! rounding level cannot be told apart in double precision: they are one multiple root (2 at a
+//! fold, 3 at a cusp), reported once with its multiplicity ([`ThreeRSolutions::multiplicity`]);
+//! the extremum between two resolved roots is never a candidate. Back-substitution solves E1,
+//! E2 for `(c2, s2)`, then `theta_1 = atan2(v x p0, v . p0)` in the plane normal to axis 1: each
+//! quartic root gives exactly one solution. Every candidate is Newton-polished on the full
+//! position equations ([`newton::polish`]); polishing may not move it more than half way to
+//! another candidate (it neither creates nor merges roots), and a candidate is kept only if its
 //! residual is at most [`IkSettings::tol_residual`].
 //!
 //! # Degenerate families (lower-degree forms)
@@ -65,20 +69,10 @@ const LENGTH_TOL: f64 = 1e-10;
 /// A critical value of the quartic below this fraction of its term magnitude is a candidate
 /// double root.
 const NEAR_ROOT_TOL: f64 = 1e-10;
-/// A solution with `|det Jv|` below this fraction of `scale^3` sits at a fold: its partner of
-/// the other det J sign is searched along the null direction of `Jv`.
-const FOLD_DET: f64 = 1e-6;
-/// Offsets (rad) along the null direction from which the fold partner is searched.
-const FOLD_STEPS: [f64; 4] = [1e-7, 1e-6, 1e-5, 1e-4];
-/// Residual (fraction of the robot's size) to which fold solutions are polished.
-const FOLD_RESIDUAL: f64 = 1e-15;
-/// Residual (fraction of the robot's size) a clustered solution must reach under tight
-/// polishing to count as a root.
-const FOLD_ACCEPT: f64 = 1e-13;
-/// Solutions at a fold closer than this (rad, torus sup-distance) are one multiple root.
-pub const RESOLVE: f64 = 1e-7;
-/// A fold partner is at most this far (rad, torus sup-distance) from its solution.
-const FOLD_REACH: f64 = 1e-3;
+/// Rounding level of the elimination function `F(theta_3)`, relative to the magnitude of the
+/// terms summed into it: a critical value below it is zero in double precision. Roots separated
+/// only by such critical points cannot be told apart and are one multiple root.
+const QUARTIC_NOISE: f64 = 16.0 * f64::EPSILON;
 /// `|cos| <= 1 + this` is clamped to 1 (tangent, double solution).
 const COS_SLACK: f64 = 1e-8;
 
@@ -144,10 +138,12 @@ pub struct ThreeRSolutions {
     /// Distinct solutions (rad), wrapped to `(-pi, pi]`, each with residual at most
     /// [`IkSettings::tol_residual`].
     pub q: Vec<[f64; 3]>,
-    /// Multiplicity of each solution (same order as `q`): 1 for a simple root; 2 (3) for a
-    /// double (triple, at a cusp) root whose roots cannot be told apart in double precision
-    /// (a cluster narrower than [`RESOLVE`] rad at `det J` ~ 0), reported once. Real
-    /// solutions counted with multiplicity are even in number and at most 4.
+    /// Multiplicity of each solution (same order as `q`): 1 for a simple root (Newton
+    /// converges to it quadratically); 2 (3, at a cusp) for a double (triple) root of the
+    /// elimination quartic whose roots double precision cannot tell apart (separated only by
+    /// critical values below the quartic's rounding level), reported once. In the general
+    /// family the solutions counted with multiplicity are the real roots of the quartic: even in
+    /// number and at most 4.
     pub multiplicity: Vec<u8>,
     /// Set when the target is unreachable or has infinitely many solutions.
     pub note: Option<Note>,
@@ -214,8 +210,9 @@ impl ThreeR {
     }
 
     /// Raw (unpolished) candidates `(theta_1, theta_2, theta_3)` (chain angles, rad) for the
-    /// world target point `p` (m), written to `out`; returns the count and a note.
-    fn candidates(&self, p: &Vector3<f64>, out: &mut Vec<[f64; 3]>) -> Option<Note> {
+    /// world target point `p` (m), written to `out` with their multiplicities in `mult`;
+    /// returns a note.
+    fn candidates(&self, p: &Vector3<f64>, out: &mut Vec<[f64; 3]>, mult: &mut Vec<u8>) -> Option<Note> {
         let len_tol = LENGTH_TOL * self.scale;
         let p0 = self.to_frame1.apply(p);
         let mut p0s = p0;
@@ -242,10 +239,12 @@ impl ThreeR {
 
         let mut note = None;
         let mut th3 = [0.0f64; 8];
+        let mut m3 = [1u8; 8];
         let mut n3 = 0usize;
-        let mut push3 = |x: f64, n3: &mut usize| {
+        let mut push3 = |x: f64, m: u8, n3: &mut usize| {
             if *n3 < th3.len() {
                 th3[*n3] = x;
+                m3[*n3] = m;
                 *n3 += 1;
             }
         };
@@ -258,8 +257,9 @@ impl ThreeR {
                 let tol = if from_e1 { len_tol } else { len_tol * self.scale };
                 match trig1_roots(&eq, tol) {
                     TrigRoots::Roots(r, k) => {
+                        let m = if k == 1 { 2 } else { 1 };
                         for &x in &r[..k] {
-                            push3(x, &mut n3);
+                            push3(x, m, &mut n3);
                         }
                     }
                     TrigRoots::None => {}
@@ -270,7 +270,7 @@ impl ThreeR {
                                 .into(),
                         ));
                         for k in 0..4 {
-                            push3(-PI + 0.5 * PI * k as f64, &mut n3);
+                            push3(-PI + 0.5 * PI * k as f64, 1, &mut n3);
                         }
                     }
                 }
@@ -302,7 +302,7 @@ impl ThreeR {
                 if rho <= y_tol {
                     note = Some(Note::SelfMotion("joint 3 is free (the tool point lies on axis 3)".into()));
                     for k in 0..4 {
-                        push3(-PI + 0.5 * PI * k as f64, &mut n3);
+                        push3(-PI + 0.5 * PI * k as f64, 1, &mut n3);
                     }
                 } else {
                     let phi0 = y[2].atan2(y[1]);
@@ -312,9 +312,9 @@ impl ThreeR {
                         let cx = (yy - y[0]) / rho;
                         if cx.abs() <= 1.0 + COS_SLACK {
                             let a = cx.clamp(-1.0, 1.0).acos();
-                            push3(phi0 + a, &mut n3);
+                            push3(phi0 + a, if a > 0.0 { 1 } else { 2 }, &mut n3);
                             if a > 0.0 {
-                                push3(phi0 - a, &mut n3);
+                                push3(phi0 - a, 1, &mut n3);
                             }
                         }
                     }
@@ -333,11 +333,20 @@ impl ThreeR {
                 add_scaled(&mut f, &mul1(&c1, &c2), -2.0 * d);
                 add_scaled(&mut f, &mul1(&wx, &wx), -x);
                 add_scaled(&mut f, &mul1(&wy, &wy), -x);
+                // Rounding bound of F: the magnitudes of the terms summed into it.
+                let mag1 = |k: &Trig1| k[0].abs() + k[1].abs() + k[2].abs();
+                let c1m = mag1(&wsq) + 2.0 * b.z.abs() * mag1(&wz) + b.norm_squared() + p0s.norm_squared();
+                let c2m = g.z.abs() * mag1(&wz) + (self.p2.pos.z - self.lambda).abs() + p0s.z.abs();
+                let fmag = u2sq * c1m * c1m
+                    + u1sq * c2m * c2m
+                    + 2.0 * d.abs() * c1m * c2m
+                    + x.abs() * (mag1(&wx).powi(2) + mag1(&wy).powi(2));
                 let mut roots = [0.0; 8];
-                match trig2_roots(&f, &mut roots) {
+                let mut mults = [1u8; 8];
+                match trig2_roots(&f, QUARTIC_NOISE * fmag, &mut roots, &mut mults) {
                     Some(k) => {
-                        for &r in &roots[..k] {
-                            push3(r, &mut n3);
+                        for (&r, &m) in roots[..k].iter().zip(&mults[..k]) {
+                            push3(r, m, &mut n3);
                         }
                     }
                     None => {
@@ -345,7 +354,7 @@ impl ThreeR {
                             "joint 3 is free (the elimination polynomial vanishes identically)".into(),
                         ));
                         for k in 0..4 {
-                            push3(-PI + 0.5 * PI * k as f64, &mut n3);
+                            push3(-PI + 0.5 * PI * k as f64, 1, &mut n3);
                         }
                     }
                 }
@@ -358,17 +367,19 @@ impl ThreeR {
                 "joint 1 is free (the target lies on axis 1); representatives with theta_1 = 0".into(),
             ));
         }
-        for &t3 in &th3[..n3] {
+        for (&t3, &m) in th3[..n3].iter().zip(&m3[..n3]) {
             let (s3, c3) = t3.sin_cos();
             let ev = |k: &Trig1| k[0] + k[1] * c3 + k[2] * s3;
             let (ea1, eb1, ec1) = (ev(&a1), ev(&b1), ev(&c1));
             let (ea2, eb2, ec2) = (ev(&a2), ev(&b2), ev(&c2));
             let mut th2 = [0.0f64; 2];
             let mut n2 = 0;
+            let mut tangent2 = false;
             match two_branch {
                 Some(from_e1) => {
                     let (a, bb, c) = if from_e1 { (ea1, eb1, ec1) } else { (ea2, eb2, ec2) };
                     n2 = trig_eq(a, bb, c, &mut th2);
+                    tangent2 = n2 == 1;
                 }
                 None => {
                     let det = ea1 * eb2 - ea2 * eb1;
@@ -386,6 +397,7 @@ impl ThreeR {
                 let t1 =
                     if on_axis1 { 0.0 } else { (v.x * p0.y - v.y * p0.x).atan2(v.x * p0.x + v.y * p0.y) };
                 out.push([t1, t2, t3]);
+                mult.push(if tangent2 { m.max(2) } else { m });
             }
         }
         if out.is_empty() && note.is_none() {
@@ -394,208 +406,75 @@ impl ThreeR {
         note
     }
 
-    /// Collapse clusters of fold solutions narrower than [`RESOLVE`] (roots of one multiple
-    /// root that double precision cannot separate: at distance `d` from a double root the
-    /// residual is ~`d^2`, so roots closer than ~1e-7 rad are indistinguishable) into one
-    /// solution, and return every solution's multiplicity, chosen so that the total is even
-    /// (the real roots of the real degree-4 equation in `theta_3`, counted with
-    /// multiplicity, are even in number).
-    /// A fold solution left `unsplit` (its partner search found only itself) is a double root
-    /// on its own.
-    fn collapse_clusters(&self, q: &mut Vec<[f64; 3]>, det: &[f64], unsplit: &[bool]) -> Vec<u8> {
-        let n = q.len();
-        let fold = FOLD_DET * self.scale.powi(3);
-        let mut group: Vec<usize> = (0..n).collect();
-        for i in 0..n {
-            for j in 0..i {
-                if det[i].abs() <= fold && det[j].abs() <= fold && torus_distance(&q[i], &q[j]) <= RESOLVE {
-                    let g = group[j];
-                    let old = group[i];
-                    group.iter_mut().filter(|x| **x == old).for_each(|x| *x = g);
-                }
-            }
-        }
-        let size = |i: usize| group.iter().filter(|&&g| g == group[i]).count();
-        let reps: Vec<usize> = (0..n).filter(|&i| group[i] == i).collect();
-        // A cluster is a multiple root (2, or 3 at a cusp); a lone unsplit fold solution is a
-        // double root or a simple root whose partner lies farther than the search reached (1 or
-        // 2). Of the assignments whose total is even and at most 4, the one with the most
-        // double roots is taken, the lone solutions closest to the fold first.
-        let mut lone: Vec<usize> =
-            (0..reps.len()).filter(|&k| size(reps[k]) == 1 && unsplit[reps[k]]).collect();
-        lone.sort_by(|&a, &b| det[reps[a]].abs().total_cmp(&det[reps[b]].abs()));
-        let base: Vec<u8> = reps.iter().map(|&i| if size(i) > 1 { 2 } else { 1 }).collect();
-        let mut best: Option<(usize, Vec<u8>)> = None;
-        for doubles in (0..=lone.len()).rev() {
-            for cusp in [false, true] {
-                let mut m = base.clone();
-                for &k in &lone[..doubles] {
-                    m[k] = 2;
-                }
-                if cusp {
-                    match (0..reps.len()).find(|&k| size(reps[k]) > 1) {
-                        Some(k) => m[k] = 3,
-                        None => continue,
-                    }
-                }
-                let total: usize = m.iter().map(|&x| x as usize).sum();
-                if total % 2 == 0 && total <= 4 && best.is_none() {
-                    best = Some((doubles, m));
-                }
-            }
-        }
-        let mult = best.map(|b| b.1).unwrap_or(base);
-        let out_q: Vec<[f64; 3]> = reps.iter().map(|&i| q[i]).collect();
-        *q = out_q;
-        mult
-    }
-
     /// Every solution (rad, wrapped to `(-pi, pi]`, distinct at `settings.tol_dedupe`) that
     /// puts the tool point of `robot` at the world point `p` (m) with residual at most
     /// `settings.tol_residual` (m). `robot` must be the robot this geometry was built from.
     pub fn solve(&self, robot: &Robot, p: &Vector3<f64>, settings: &IkSettings) -> ThreeRSolutions {
         let mut cand = Vec::with_capacity(8);
-        let mut note = self.candidates(p, &mut cand);
+        let mut cand_mult = Vec::with_capacity(8);
+        let mut note = self.candidates(p, &mut cand, &mut cand_mult);
         let target = Target::Position(*p);
+        let raw: Vec<[f64; 3]> = cand
+            .iter()
+            .map(|th| {
+                std::array::from_fn(|k| {
+                    let (s, o) = self.joint[k];
+                    wrap_to_pi((th[k] - o) * s)
+                })
+            })
+            .collect();
+        // In the general family every candidate is one root (or one multiple root) of the
+        // quartic, distinct from the others by construction: none is merged with another. The
+        // other families and self-motion representatives can repeat a solution.
+        let dedupe = self.family != Family::General || note.is_some();
         let mut q_out: Vec<[f64; 3]> = Vec::with_capacity(cand.len());
         let mut res_out: Vec<f64> = Vec::with_capacity(cand.len());
-        let mut det_out: Vec<f64> = Vec::with_capacity(cand.len());
-        for th in &cand {
-            let mut q = [0.0; 3];
-            for k in 0..3 {
-                let (s, o) = self.joint[k];
-                q[k] = wrap_to_pi((th[k] - o) * s);
-            }
-            let Some(r) = newton::polish(robot, &target, &mut q, settings) else {
-                continue;
+        let mut multiplicity: Vec<u8> = Vec::with_capacity(cand.len());
+        for (i, q0) in raw.iter().enumerate() {
+            // Polishing refines a root, it never moves a candidate onto another one's root:
+            // the polished point must stay within half the distance to the nearest other
+            // candidate, else the unpolished candidate is kept when it meets the tolerance.
+            let reach = 0.5
+                * raw
+                    .iter()
+                    .enumerate()
+                    .filter(|&(j, _)| j != i)
+                    .map(|(_, o)| torus_distance(o, q0))
+                    .fold(f64::INFINITY, f64::min);
+            let mut q = *q0;
+            let r = match newton::polish(robot, &target, &mut q, settings) {
+                Some(r) if torus_distance(&q, q0) < reach => r,
+                _ => {
+                    q = *q0;
+                    let r = newton::residual(robot, &target, &q);
+                    if r > settings.tol_residual {
+                        continue;
+                    }
+                    r
+                }
             };
             for x in q.iter_mut() {
                 *x = wrap_to_pi(*x);
             }
-            // Two polished candidates are one solution when they coincide and lie on the same
-            // side of the singular surface. Close candidates with opposite det J signs are the
-            // two distinct roots of a near double root (a fold), however close: merging them
-            // would lose one.
-            let det = crate::kinematics::det_j(robot, &q);
-            let same = |o: &[f64; 3], d: f64| torus_distance(o, &q) <= settings.tol_dedupe && d * det >= 0.0;
-            match q_out.iter().zip(&det_out).position(|(o, &d)| same(o, d)) {
-                Some(i) => {
-                    if r < res_out[i] {
-                        q_out[i] = q;
-                        res_out[i] = r;
-                        det_out[i] = det;
+            let m = cand_mult[i];
+            match dedupe
+                .then(|| q_out.iter().position(|o| torus_distance(o, &q) <= settings.tol_dedupe))
+                .flatten()
+            {
+                Some(j) => {
+                    multiplicity[j] = multiplicity[j].max(m);
+                    if r < res_out[j] {
+                        q_out[j] = q;
+                        res_out[j] = r;
                     }
                 }
                 None => {
                     q_out.push(q);
                     res_out.push(r);
-                    det_out.push(det);
+                    multiplicity.push(m);
                 }
             }
         }
-        // A near double root whose two roots the quartic could not separate (it touches zero
-        // without a sign change at rounding level) gives one candidate at the fold. Its
-        // partner, when one exists, lies on the other side of the fold along the null
-        // direction of Jv: search it there. On the fold itself (a true double root) the search
-        // finds the solution again, and it stays one solution.
-        let scale = self.scale.powi(3);
-        // Next to a fold the residual is quadratic in the distance to the root: residual 1e-10
-        // still allows ~1e-5 rad. Fold solutions are polished on to rounding level first.
-        let tight =
-            IkSettings { tol_residual: FOLD_RESIDUAL * self.scale, max_polish_iter: 100, ..settings.clone() };
-        for i in 0..q_out.len() {
-            if det_out[i].abs() > FOLD_DET * scale {
-                continue;
-            }
-            let mut q = q_out[i];
-            let _ = newton::polish(robot, &target, &mut q, &tight);
-            let r = newton::residual(robot, &target, &q);
-            if r < res_out[i] {
-                q.iter_mut().for_each(|x| *x = wrap_to_pi(*x));
-                q_out[i] = q;
-                res_out[i] = r;
-                det_out[i] = crate::kinematics::det_j(robot, &q);
-            }
-        }
-        // Fold solutions whose partner was not found: both roots lie closer than double
-        // precision resolves, and the solution is a double root.
-        let mut unsplit = vec![false; q_out.len()];
-        for i in 0..q_out.len() {
-            if det_out[i].abs() > FOLD_DET * scale {
-                continue;
-            }
-            unsplit[i] = true;
-            let jv = crate::kinematics::jacobian(robot, &q_out[i]).fixed_view::<3, 3>(0, 0).into_owned();
-            let svd = jv.svd(false, true);
-            let Some(vt) = svd.v_t else { continue };
-            let k = svd.singular_values.imin();
-            let n = vt.row(k).transpose();
-            'split: for t in FOLD_STEPS {
-                for sgn in [1.0, -1.0] {
-                    let mut q = q_out[i];
-                    for j in 0..3 {
-                        q[j] += sgn * t * n[j];
-                    }
-                    if newton::polish(robot, &target, &mut q, settings).is_none() {
-                        continue;
-                    }
-                    let _ = newton::polish(robot, &target, &mut q, &tight);
-                    let r = newton::residual(robot, &target, &q);
-                    q.iter_mut().for_each(|x| *x = wrap_to_pi(*x));
-                    let det = crate::kinematics::det_j(robot, &q);
-                    let root = r <= FOLD_ACCEPT * self.scale;
-                    let d = torus_distance(&q, &q_out[i]);
-                    // A partner closer than RESOLVE is the same unresolvable double root.
-                    if root && det * det_out[i] < 0.0 && d > RESOLVE && d <= FOLD_REACH {
-                        if !q_out
-                            .iter()
-                            .zip(&det_out)
-                            .any(|(o, &d)| torus_distance(o, &q) <= settings.tol_dedupe && d * det >= 0.0)
-                        {
-                            q_out.push(q);
-                            res_out.push(r);
-                            det_out.push(det);
-                        }
-                        unsplit[i] = false;
-                        break 'split;
-                    }
-                }
-            }
-        }
-        // Inside a cluster of close solutions (a near double or triple root), a candidate that
-        // Newton cannot take to rounding level is no root: the residual of a point next to a
-        // fold or cusp is quadratic or cubic in its distance, so it passed `tol_residual`
-        // without being a solution. Tightly polished candidates that met are one.
-        let n0 = q_out.len();
-        unsplit.resize(n0, false);
-        let mut keep = vec![true; n0];
-        for i in 0..n0 {
-            let clustered = (0..n0).any(|j| j != i && torus_distance(&q_out[i], &q_out[j]) <= FOLD_REACH);
-            if clustered && res_out[i] > FOLD_ACCEPT * self.scale {
-                keep[i] = false;
-            }
-            for j in 0..i {
-                if keep[j] && keep[i] && torus_distance(&q_out[i], &q_out[j]) <= 1e-12 {
-                    keep[i] = false;
-                }
-            }
-        }
-        let mut k = 0;
-        q_out.retain(|_| {
-            k += 1;
-            keep[k - 1]
-        });
-        let mut k = 0;
-        det_out.retain(|_| {
-            k += 1;
-            keep[k - 1]
-        });
-        let mut k = 0;
-        unsplit.retain(|_| {
-            k += 1;
-            keep[k - 1]
-        });
-        let multiplicity = self.collapse_clusters(&mut q_out, &det_out, &unsplit);
         if q_out.is_empty() && note.is_none() {
             note = Some(Note::Unreachable);
         }
@@ -706,8 +585,10 @@ fn trig1_roots(k: &Trig1, tol: f64) -> TrigRoots {
 
 /// Real roots `theta` (rad) of a degree-2 trigonometric polynomial, via the quartic in
 /// `x = tan((theta - phi) / 2)` with the shift `phi` that maximises the leading coefficient.
-/// Near-double roots are included as candidates. `None` when `f` vanishes identically.
-fn trig2_roots(f: &Trig2, out: &mut [f64; 8]) -> Option<usize> {
+/// Roots that double precision cannot tell apart are one root with its multiplicity in
+/// `mult` (see [`quartic_root_clusters`]). `None` when `f` vanishes identically.
+/// `noise` bounds the rounding error of `F` (any `theta`).
+fn trig2_roots(f: &Trig2, noise: f64, out: &mut [f64; 8], mult: &mut [u8; 8]) -> Option<usize> {
     let fmax = f.iter().fold(0.0f64, |m, x| m.max(x.abs()));
     if fmax == 0.0 || !fmax.is_finite() {
         return if fmax == 0.0 { None } else { Some(0) };
@@ -741,7 +622,7 @@ fn trig2_roots(f: &Trig2, out: &mut [f64; 8]) -> Option<usize> {
     // (1 + x^2)^2 F(phi + 2 atan x), ascending powers.
     let p = [a0 + a1 + a2, 2.0 * b1 + 4.0 * b2, 2.0 * a0 - 6.0 * a2, 2.0 * b1 - 4.0 * b2, a0 - a1 + a2];
     let mut xs = [0.0; 8];
-    let n = quartic_real_roots(&p, &mut xs);
+    let n = quartic_root_clusters(&p, noise, &mut xs, mult);
     for (o, x) in out.iter_mut().zip(&xs[..n]) {
         *o = phi + 2.0 * x.atan();
     }
@@ -835,10 +716,8 @@ fn bracketed_root(c: &[f64], lo: f64, hi: f64, flo: f64, fhi: f64) -> f64 {
 }
 
 /// Real roots of a polynomial of degree `c.len() - 1 <= 4` with `c[deg] != 0`, in `[-bound,
-/// bound]`, sorted; roots are isolated between the critical points. With `near`, critical
-/// points where `|p|` is below [`NEAR_ROOT_TOL`] of the term magnitude are added as candidate
-/// double roots.
-fn poly_real_roots(c: &[f64], bound: f64, near: bool, out: &mut [f64; 8]) -> usize {
+/// bound]`, sorted; roots are isolated between the critical points (sign changes only).
+fn poly_real_roots(c: &[f64], bound: f64, out: &mut [f64; 8]) -> usize {
     let deg = c.len() - 1;
     match deg {
         0 => 0,
@@ -856,7 +735,7 @@ fn poly_real_roots(c: &[f64], bound: f64, near: bool, out: &mut [f64; 8]) -> usi
                 crit[0] = -dc[0] / dc[1];
                 1
             } else {
-                poly_real_roots(&dc[..deg], bound, false, &mut crit)
+                poly_real_roots(&dc[..deg], bound, &mut crit)
             };
             let mut pts = [0.0; 10];
             let mut np = 0;
@@ -887,18 +766,6 @@ fn poly_real_roots(c: &[f64], bound: f64, near: bool, out: &mut [f64; 8]) -> usi
                     out[n] = bracketed_root(c, lo, hi, f_prev, f_hi);
                     n += 1;
                 }
-                if near && k < np - 1 && f_hi != 0.0 {
-                    // hi is a critical point: a near-zero critical value is a candidate double
-                    // root only where the polynomial touches zero without crossing it (same sign
-                    // on both sides). Between two sign changes the critical point is the
-                    // extremum separating two simple roots, both found above: it is no root,
-                    // and polishing it would give a phantom third solution between them.
-                    let touches = f_prev * f_hi > 0.0 && f[k + 1] * f_hi > 0.0;
-                    if touches && f_hi.abs() <= NEAR_ROOT_TOL * term_scale(c, hi) && n < out.len() {
-                        out[n] = hi;
-                        n += 1;
-                    }
-                }
             }
             let f_prev = f[np - 1];
             if f_prev == 0.0 && n < out.len() {
@@ -910,14 +777,101 @@ fn poly_real_roots(c: &[f64], bound: f64, near: bool, out: &mut [f64; 8]) -> usi
     }
 }
 
-/// Real roots of the quartic `sum p[i] x^i` (`p[4] != 0`), including candidate double roots.
-fn quartic_real_roots(p: &[f64; 5], out: &mut [f64; 8]) -> usize {
+/// Real roots of the quartic `sum p[i] x^i` (`p[4] != 0`) with their multiplicities, sorted.
+///
+/// The line is cut at the critical points of the quartic (roots of its derivative). A critical
+/// point whose value is below the rounding level `noise` of `F` (times `(1 + x^2)^2`, plus the
+/// quartic's own rounding) is zero in double
+/// precision ("low"). A run of intervals joined by `L` low critical points is one cluster: for
+/// `L = 0` a single monotone interval, one simple root when its end values differ in sign; for
+/// `L >= 1` one multiple root at the mean of its low critical points, of multiplicity `L + 1`
+/// or `L` (whichever has the parity of the sign change across the run: a fold pair or a touch
+/// is 2, a cusp triple 3), or a simple root when that is 1. The multiplicities therefore add
+/// up to an even number at most 4, every simple root is bracketed (Newton converges to it),
+/// and no extremum between two resolved roots is ever a candidate.
+fn quartic_root_clusters(p: &[f64; 5], noise: f64, out: &mut [f64; 8], mult: &mut [u8; 8]) -> usize {
     let lead = p[4];
-    if lead == 0.0 {
+    if lead == 0.0 || !lead.is_finite() {
         return 0;
     }
-    let bound = 1.0 + p[..4].iter().fold(0.0f64, |m, x| m.max((x / lead).abs()));
-    poly_real_roots(p, bound * 1.01, true, out)
+    // Rounding level of the quartic at x: that of F times (1 + x^2)^2, and that of the
+    // coefficients themselves.
+    let noise_at = |x: f64| noise * (1.0 + x * x).powi(2) + 8.0 * f64::EPSILON * term_scale(p, x);
+    let bound = 1.01 * (1.0 + p[..4].iter().fold(0.0f64, |m, x| m.max((x / lead).abs())));
+    let dc = [p[1], 2.0 * p[2], 3.0 * p[3], 4.0 * p[4]];
+    let ddc = [dc[1], 2.0 * dc[2], 3.0 * dc[3]];
+    // Cut points: the critical points and the inflection points (a critical pair that double
+    // precision cannot resolve is found as the inflection point between them).
+    let mut crit = [0.0; 8];
+    let nc = poly_real_roots(&dc, bound, &mut crit);
+    let mut infl = [0.0; 8];
+    let ni = poly_real_roots(&ddc, bound, &mut infl);
+    let mut sorted = [0.0; 8];
+    let ns = (nc + ni).min(sorted.len());
+    sorted[..nc].copy_from_slice(&crit[..nc]);
+    sorted[nc..ns].copy_from_slice(&infl[..ns - nc]);
+    sorted[..ns].sort_by(f64::total_cmp);
+    let mut pts = [0.0; 10];
+    let mut np = 0;
+    pts[np] = -bound;
+    np += 1;
+    for &x in &sorted[..ns] {
+        if x > pts[np - 1] && x < bound && np < pts.len() - 1 {
+            pts[np] = x;
+            np += 1;
+        }
+    }
+    pts[np] = bound;
+    np += 1;
+    let mut f = [0.0; 10];
+    let mut low = [false; 10];
+    for k in 0..np {
+        f[k] = horner(p, pts[k]).0;
+        low[k] = k > 0 && k < np - 1 && f[k].abs() <= noise_at(pts[k]);
+    }
+    let mut n = 0;
+    let mut k = 0;
+    while k < np - 1 && n < out.len() {
+        let mut e = k + 1;
+        while e < np - 1 && low[e] {
+            e += 1;
+        }
+        let l = e - k - 1;
+        let odd = f[k] * f[e] < 0.0;
+        let mut m = if l == 0 {
+            usize::from(odd)
+        } else if (l + 1) % 2 == usize::from(odd) {
+            l + 1
+        } else {
+            l
+        };
+        // A low point where the first two derivatives vanish too is a triple root (a cusp).
+        let flat = |x: f64| {
+            horner(&dc, x).0.abs() <= 1e-13 * term_scale(&dc, x)
+                && horner(&ddc, x).0.abs() <= 1e-6 * term_scale(&ddc, x)
+        };
+        if odd && m < 3 && (k + 1..e).any(|i| flat(pts[i])) {
+            m = 3;
+        }
+        if m == 1 {
+            // The one sign change of the run: a bracketed simple root (or an exact zero).
+            let x = (k..e)
+                .find(|&i| f[i] * f[i + 1] < 0.0)
+                .map(|i| bracketed_root(p, pts[i], pts[i + 1], f[i], f[i + 1]))
+                .or_else(|| (k + 1..e).find(|&i| f[i] == 0.0).map(|i| pts[i]));
+            if let Some(x) = x {
+                out[n] = x;
+                mult[n] = 1;
+                n += 1;
+            }
+        } else if m >= 2 {
+            out[n] = pts[k + 1..e].iter().sum::<f64>() / l as f64;
+            mult[n] = m.min(4) as u8;
+            n += 1;
+        }
+        k = e;
+    }
+    n
 }
 
 #[cfg(test)]
@@ -932,7 +886,9 @@ mod tests {
         // (x - 1)(x + 2)(x - 0.5)(x - 3) = x^4 - 2.5 x^3 - 4 x^2 + 8.5 x - 3; 1e-13 abs.
         let p = [-3.0, 8.5, -4.0, -2.5, 1.0];
         let mut r = [0.0; 8];
-        let n = quartic_real_roots(&p, &mut r);
+        let mut m = [0u8; 8];
+        let n = quartic_root_clusters(&p, 0.0, &mut r, &mut m);
+        assert!(m[..n].iter().all(|&x| x == 1));
         let mut v: Vec<f64> = r[..n].to_vec();
         v.sort_by(|a, b| a.partial_cmp(b).unwrap());
         assert_eq!(v.len(), 4, "{v:?}");
@@ -940,11 +896,21 @@ mod tests {
             assert!((a - b).abs() < 1e-13, "{v:?}");
         }
         // x^4 + 1 has no real root.
-        assert_eq!(quartic_real_roots(&[1.0, 0.0, 0.0, 0.0, 1.0], &mut r), 0);
-        // (x - 1)^2 (x^2 + 1): the double root is reported as a candidate.
+        assert_eq!(quartic_root_clusters(&[1.0, 0.0, 0.0, 0.0, 1.0], 0.0, &mut r, &mut m), 0);
+        // (x - 1)^2 (x^2 + 1): one double root.
         let p = [1.0, -2.0, 2.0, -2.0, 1.0];
-        let n = quartic_real_roots(&p, &mut r);
-        assert!(n >= 1 && r[..n].iter().all(|x| (x - 1.0).abs() < 1e-7), "{:?}", &r[..n]);
+        let n = quartic_root_clusters(&p, 0.0, &mut r, &mut m);
+        assert!(n == 1 && m[0] == 2 && (r[0] - 1.0).abs() < 1e-7, "{:?} {:?}", &r[..n], &m[..n]);
+        // (x - 1)^3 (x + 1): a triple root and a simple one.
+        let p = [-1.0, 2.0, 0.0, -2.0, 1.0];
+        let n = quartic_root_clusters(&p, 0.0, &mut r, &mut m);
+        assert_eq!(&m[..n], &[1, 3], "{:?}", &r[..n]);
+        assert!((r[0] + 1.0).abs() < 1e-12 && (r[1] - 1.0).abs() < 1e-4, "{:?}", &r[..n]);
+        // (x - 1)(x - 1 - 1e-4)(x^2 + 1): two resolved simple roots, nothing between them.
+        let (a, b) = (1.0, 1.0 + 1e-4);
+        let p = [a * b, -(a + b), 1.0 + a * b, -(a + b), 1.0];
+        let n = quartic_root_clusters(&p, 0.0, &mut r, &mut m);
+        assert_eq!(&m[..n], &[1, 1], "{:?}", &r[..n]);
     }
 
     #[test]
@@ -954,7 +920,7 @@ mod tests {
         // (cos theta + 1)(cos theta - 0.2) = cos^2 + 0.8 cos - 0.2 -> harmonics.
         let f: Trig2 = [0.5 - 0.2, 0.8, 0.0, 0.5, 0.0];
         let mut r = [0.0; 8];
-        let n = trig2_roots(&f, &mut r).unwrap();
+        let n = trig2_roots(&f, 0.0, &mut r, &mut [1; 8]).unwrap();
         assert!(r[..n].iter().any(|x| angle_err(*x, PI) < 1e-7), "{:?}", &r[..n]);
         assert!(r[..n].iter().any(|x| angle_err(*x, 0.2f64.acos()) < 1e-12));
         assert!(r[..n].iter().any(|x| angle_err(*x, -(0.2f64.acos())) < 1e-12));
@@ -1021,8 +987,8 @@ mod tests {
             });
             let g = ThreeR::new(&r).unwrap();
             let t_cand = time(&|p| {
-                let mut v = Vec::with_capacity(8);
-                std::hint::black_box(g.candidates(p, &mut v));
+                let (mut v, mut m) = (Vec::with_capacity(8), Vec::with_capacity(8));
+                std::hint::black_box(g.candidates(p, &mut v, &mut m));
             });
             println!("{name}: ik::solve {t_solve:.3} us, solve_3r {t_3r:.3} us, candidates {t_cand:.3} us");
         }
@@ -1073,10 +1039,18 @@ mod tests {
     }
 
     /// Property (issue 16.2): over random 3R robots and poses walked onto `det J = 0` and moved
-    /// off it by 1e-9..1e-4 rad, the solver returns at most 4 solutions, an even number, the
-    /// generating configuration among them, every multi-start reference solution, and no two
-    /// solutions closer than 1e-3 rad with the same det J sign (the two solutions of a near
-    /// double root lie on both sides of the fold; a third candidate between them is a phantom).
+    /// off it by 1e-9..1e-4 rad, the solver returns at most 4 solutions counted with
+    /// multiplicity, an even number, the generating configuration among them, every multi-start
+    /// reference solution, and no two simple solutions closer than 1e-3 rad with the same det J
+    /// sign (the two solutions of a near double root lie on both sides of the fold; a third
+    /// candidate between them is a phantom).
+    ///
+    /// Matching tolerance: a simple solution matches within 1e-6 rad. A multiple root stands
+    /// for a cluster that double precision cannot resolve (a fold pair up to ~1e-6 rad wide, a
+    /// cusp triple up to ~1e-4), and the reference accepts residual 1e-10, which next to a fold
+    /// (residual quadratic in the distance) allows ~1e-5 rad and next to a cusp (cubic) ~5e-4
+    /// rad: a point matches a multiple root, or a solution with |det J| below 1e-5 scale^3,
+    /// within 1e-3 rad.
     #[test]
     fn near_double_roots_never_give_phantom_solutions() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(16);
@@ -1124,10 +1098,21 @@ mod tests {
                 assert_eq!(sols.multiplicity.len(), sols.q.len());
                 assert!(total <= 4 && total % 2 == 0, "{:?} {ctx}", sols.multiplicity);
                 multiple += sols.multiplicity.iter().filter(|&&m| m > 1).count();
-                assert!(sols.q.iter().any(|s| crate::math::torus_distance(s, &q) < 1e-6), "{ctx}");
+                let fold = 1e-5 * r_scale(&r).powi(3);
+                // Distance from `x` to the nearest solution, and whether that one is a multiple
+                // root or at the fold.
+                let nearest = |x: &[f64]| {
+                    let (d, i) = (0..sols.q.len())
+                        .map(|i| (crate::math::torus_distance(&sols.q[i], x), i))
+                        .fold((f64::MAX, 0), |a, b| if b.0 < a.0 { b } else { a });
+                    let loose = sols.multiplicity[i] > 1 || kinematics::det_j(&r, &sols.q[i]).abs() < fold;
+                    d < 1e-6 || (d < 1e-3 && loose)
+                };
+                assert!(!sols.q.is_empty() && nearest(&q), "generating configuration missed; {ctx}");
                 for i in 0..sols.q.len() {
                     for j in i + 1..sols.q.len() {
-                        if crate::math::torus_distance(&sols.q[i], &sols.q[j]) < 1e-3 {
+                        let simple = sols.multiplicity[i] == 1 && sols.multiplicity[j] == 1;
+                        if simple && crate::math::torus_distance(&sols.q[i], &sols.q[j]) < 1e-3 {
                             near_pairs += 1;
                             let (a, b) =
                                 (kinematics::det_j(&r, &sols.q[i]), kinematics::det_j(&r, &sols.q[j]));
@@ -1137,21 +1122,8 @@ mod tests {
                 }
                 let reference =
                     crate::ik::newton::reference_solutions(&r, &Target::Position(p), 64, poses as u64, 1e-6);
-                // The reference accepts residual 1e-10, which next to a fold (residual
-                // quadratic in the distance) allows ~1e-5 rad: there a reference point matches
-                // the nearest solution within 1e-4 rad when that solution is at the fold.
-                let fold = FOLD_DET * r_scale(&r).powi(3) * 10.0;
                 for rq in &reference {
-                    let (d, s) = sols
-                        .q
-                        .iter()
-                        .map(|s| (crate::math::torus_distance(s, rq), s))
-                        .fold((f64::MAX, &sols.q[0]), |a, b| if b.0 < a.0 { b } else { a });
-                    let at_fold = kinematics::det_j(&r, s).abs() < fold;
-                    assert!(
-                        d < 1e-6 || (d < 1e-4 && at_fold),
-                        "reference solution {rq:?} missed ({d:e}); {ctx}"
-                    );
+                    assert!(nearest(rq), "reference solution {rq:?} missed; {ctx}");
                 }
             }
         }
