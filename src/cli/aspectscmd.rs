@@ -12,7 +12,7 @@ use cuspidal::aspects::{
 use cuspidal::ik::{self, IkSettings, Target};
 use cuspidal::math::Frame;
 use cuspidal::plot::figures::{
-    self, AspectFigure, LegendEntry, MapRaster, Marker, Polyline, WorkspaceFigure,
+    self, AspectFigure, LegendEntry, MapRaster, Marker, PathTrace, Polyline, TraceStrip, WorkspaceFigure,
 };
 use cuspidal::robot::Robot;
 use serde_json::json;
@@ -299,6 +299,13 @@ fn legend_for(comps: &[Component], ids: &[u32], axes: &[usize], max: usize) -> V
     }
     let mut order: Vec<usize> = (0..comps.len()).filter(|&c| px[c] * 2000 >= ids.len()).collect();
     order.sort_by_key(|&c| std::cmp::Reverse(px[c]));
+    // At most `COLORS_PER_SIGN` of each sign: each listed component has a colour of its own.
+    let (mut np, mut nn) = (0, 0);
+    order.retain(|&c| {
+        let k = if comps[c].sign > 0 { &mut np } else { &mut nn };
+        *k += 1;
+        *k <= figures::COLORS_PER_SIGN
+    });
     let total_vol: f64 = comps.iter().map(|c| c.volume).sum::<f64>().max(1e-300);
     order
         .into_iter()
@@ -328,6 +335,47 @@ pub(super) struct Picture {
     pub(super) ax: (usize, usize),
     base: Vec<f64>,
     note: Vec<String>,
+    /// The relevant joints the picture fixes (a slice), with their values (rad).
+    pub(super) fixed: Vec<(usize, f64)>,
+    /// Fraction of the slice where `mu >= eps` (sampled on a 32 x 32 grid).
+    pub(super) nonsingular: f64,
+}
+
+impl Picture {
+    /// `slice at q4 = 1.000, q5 = 1.300` (empty for a picture of the whole map).
+    pub(super) fn slice_text(&self) -> String {
+        if self.fixed.is_empty() {
+            return String::new();
+        }
+        let parts: Vec<String> =
+            self.fixed.iter().map(|&(j, v)| format!("{} = {:.3}", joint_name(j), v)).collect();
+        format!("slice at {}", parts.join(", "))
+    }
+}
+
+/// Values tried, in order, for the relevant joints a default slice fixes (rad): generic
+/// values, away from the multiples of `pi/2` where wrists and elbows line up.
+const SLICE_CANDIDATES: [f64; 6] = [1.0, -1.1, 0.6, 2.2, -2.0, 0.35];
+
+/// Fraction of a 32 x 32 sample of the slice (axes `ax` free, the others at `base`) where
+/// `mu >= eps`.
+fn nonsingular_fraction(map: &GridMap, ax: (usize, usize), base: &[f64], eps: f64) -> f64 {
+    let robot = map.robot();
+    let (xr, yr) = (axis_range(map, ax.0), axis_range(map, ax.1));
+    let (j0, j1) = (map.axes()[ax.0].joint, map.axes()[ax.1].joint);
+    let n = 32;
+    let mut q = base.to_vec();
+    let mut ok = 0;
+    for iy in 0..n {
+        for ix in 0..n {
+            q[j0] = xr.0 + (ix as f64 + 0.5) * (xr.1 - xr.0) / n as f64;
+            q[j1] = yr.0 + (iy as f64 + 0.5) * (yr.1 - yr.0) / n as f64;
+            if cuspidal::kinematics::manipulability(robot, &q) >= eps {
+                ok += 1;
+            }
+        }
+    }
+    ok as f64 / (n * n) as f64
 }
 
 /// Choose the two axes of the picture and the slice values of the other relevant joints.
@@ -354,15 +402,45 @@ pub(super) fn picture_axes(map: &GridMap, slice: Option<&str>, q0: Option<&[f64]
         2 => (free[0], free[1]),
         _ => (free[0], free[1]),
     };
-    let mut note = Vec::new();
-    let others: Vec<String> = (0..axes.len())
-        .filter(|&a| a != a0 && a != a1)
-        .map(|a| format!("{} = {:.3}", joint_name(axes[a]), base[axes[a]]))
-        .collect();
-    if !others.is_empty() {
-        note.push(format!("slice at {}", others.join(", ")));
+    let others: Vec<usize> = (0..axes.len()).filter(|&a| a != a0 && a != a1).collect();
+    let eps = map.settings().eps;
+    // Joints neither a configuration nor --slice sets: a generic value each, the first of
+    // the candidates whose slice is mostly nonsingular (q4 = q5 = 0 of a 6R arm is a wrist
+    // singularity: det J vanishes on the whole slice there).
+    let unset: Vec<usize> =
+        others.iter().copied().filter(|&a| q0.is_none() && !fixed.contains(&axes[a])).collect();
+    let mut default_note = None;
+    if !unset.is_empty() {
+        let mut best: Option<(f64, Vec<f64>)> = None;
+        for c in 0..SLICE_CANDIDATES.len() {
+            let mut b = base.clone();
+            for (k, &a) in unset.iter().enumerate() {
+                let v = SLICE_CANDIDATES[(c + k) % SLICE_CANDIDATES.len()];
+                let (lo, hi) = axis_range(map, a);
+                b[axes[a]] = if v > lo && v < hi { v } else { lo + 0.37 * (hi - lo) };
+            }
+            let f = nonsingular_fraction(map, (a0, a1), &b, eps);
+            if best.as_ref().is_none_or(|(bf, _)| f > *bf) {
+                best = Some((f, b));
+            }
+            if f >= 0.5 {
+                break;
+            }
+        }
+        if let Some((_, b)) = best {
+            base = b;
+        }
+        default_note = Some("(default slice: --slice to choose)".to_string());
     }
-    Ok(Picture { ax: (a0, a1), base, note })
+    let fixed_vals: Vec<(usize, f64)> = others.iter().map(|&a| (axes[a], base[axes[a]])).collect();
+    let nonsingular = if others.is_empty() { 1.0 } else { nonsingular_fraction(map, (a0, a1), &base, eps) };
+    let mut pic = Picture { ax: (a0, a1), base, note: Vec::new(), fixed: fixed_vals, nonsingular };
+    if !pic.fixed.is_empty() {
+        pic.note.push(pic.slice_text());
+        pic.note.push(format!("mu >= eps on {:.0} % of the slice", 100.0 * pic.nonsingular));
+        pic.note.extend(default_note);
+    }
+    Ok(pic)
 }
 
 fn build_grid(robot: &Robot, settings: &AspectSettings) -> Result<GridMap> {
@@ -389,12 +467,21 @@ pub fn aspects_cmd(a: AspectsArgs) -> Result<ExitCode> {
     let nneg = comps.len() - npos;
     let mut sorted: Vec<&Component> = comps.iter().collect();
     sorted.sort_by_key(|c| std::cmp::Reverse(c.nodes));
+    let mut slice_line = None;
     if let Some(png) = &a.png {
         let Aspects::Grid(g) = &map else {
             bail!("--png needs the grid sampler");
         };
         let pic = picture_axes(g, a.slice.as_deref(), None)?;
         draw_map(g, &pic, png, &robot, &settings, Vec::new(), Vec::new(), "")?;
+        if !pic.fixed.is_empty() {
+            slice_line = Some(format!(
+                "picture: {} ({}), mu >= eps on {:.0} % of it",
+                pic.slice_text(),
+                if a.slice.is_some() { "--slice" } else { "default; --slice to choose" },
+                100.0 * pic.nonsingular
+            ));
+        }
     }
     let axes_names: Vec<String> = st.axes.iter().map(|&j| joint_name(j)).collect();
     if a.json {
@@ -421,6 +508,7 @@ pub fn aspects_cmd(a: AspectsArgs) -> Result<ExitCode> {
             "components": cj,
             "stats": st,
             "png": a.png.as_ref().map(|p| p.display().to_string()),
+            "picture_slice": slice_line,
         }))?;
     } else {
         println!(
@@ -468,6 +556,9 @@ pub fn aspects_cmd(a: AspectsArgs) -> Result<ExitCode> {
                 st.mixed_cells, st.subcells
             );
         }
+        if let Some(l) = &slice_line {
+            println!("{l}");
+        }
         if let Some(p) = &a.png {
             println!("wrote {}", p.display());
         }
@@ -475,6 +566,82 @@ pub fn aspects_cmd(a: AspectsArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// The small print of a map picture, from the settings of the map that was drawn (`map`:
+/// domain, sampler, eps, grid) — never from defaults — and what else made the picture
+/// (`path_eps` when the paths were checked with another eps, `extra` lines such as the scene).
+pub(super) fn map_caption(
+    robot: &str,
+    map: &AspectSettings,
+    grid: &[usize],
+    n_components: usize,
+    path_eps: Option<f64>,
+    extra: &[String],
+) -> Vec<String> {
+    let mut note = vec![
+        format!("robot {robot}"),
+        format!("domain {}, {} mode", map.domain, mode_name(map)),
+        format!("eps = {:e}", map.eps),
+    ];
+    if let Some(e) = path_eps.filter(|e| *e != map.eps) {
+        note.push(format!("path checked with eps = {e:e}"));
+    }
+    note.push(format!("grid {}", grid.iter().map(|n| n.to_string()).collect::<Vec<_>>().join(" x ")));
+    note.push(format!("{n_components} components in the map"));
+    note.extend(extra.iter().cloned());
+    note
+}
+
+/// The extra small print of a `connect --scene` picture: what the paths and verdicts rest on
+/// (the roadmap with the scene, `evidence`) and what the background is (the collision-free
+/// grid map: the obstacles are not drawn in it).
+pub(super) fn scene_caption(scene: &str, evidence: &str) -> Vec<String> {
+    vec![
+        format!("paths and verdicts: roadmap over all joints with scene {scene} ({evidence} evidence)"),
+        "background: the collision-free grid map of the relevant joints, obstacles not drawn; IKS marked in collision are blocked by them".into(),
+    ]
+}
+
+/// The trace of a joint path (configurations `qs` at parameters `t`) for the strip under a
+/// sliced picture: `s det(D J)` (`s` the sign at the first sample) and the distance from the
+/// slice `pic` draws.
+pub(super) fn path_trace(g: &GridMap, pic: &Picture, label: &str, t: &[f64], qs: &[&[f64]]) -> PathTrace {
+    let robot = g.robot();
+    let s0 = qs.first().map(|q| cuspidal::kinematics::scaled_det(robot, q).signum()).unwrap_or(1.0);
+    let periodic = |j: usize| g.axes().iter().find(|a| a.joint == j).map(|a| a.periodic).unwrap_or(false);
+    let dist = |q: &[f64]| {
+        pic.fixed
+            .iter()
+            .map(|&(j, v)| {
+                let d = q[j] - v;
+                if periodic(j) { (d + PI).rem_euclid(2.0 * PI) - PI } else { d }.abs()
+            })
+            .fold(0.0, f64::max)
+    };
+    PathTrace {
+        label: label.to_string(),
+        t: t.to_vec(),
+        sdet: qs.iter().map(|q| s0 * cuspidal::kinematics::scaled_det(robot, q)).collect(),
+        slice_distance: qs.iter().map(|q| dist(q)).collect(),
+    }
+}
+
+/// Cumulative joint-space length (rad) of a polyline of configurations: the parameter of a
+/// trace whose path has no times.
+pub(super) fn arc_length(qs: &[&[f64]]) -> Vec<f64> {
+    let mut out = Vec::with_capacity(qs.len());
+    let mut l = 0.0;
+    for (k, q) in qs.iter().enumerate() {
+        if k > 0 {
+            l += q.iter().zip(qs[k - 1]).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt();
+        }
+        out.push(l);
+    }
+    out
+}
+
+/// Draw the map picture: the slice `pic` of `g` with markers and paths. The caption comes
+/// from `g`'s own settings; `path_eps` is the eps the paths were checked with (shown when it
+/// differs from the map's).
 #[allow(clippy::too_many_arguments)]
 pub(super) fn draw_map(
     g: &GridMap,
@@ -486,17 +653,65 @@ pub(super) fn draw_map(
     paths: Vec<Polyline>,
     title_extra: &str,
 ) -> Result<()> {
+    let fig = map_figure(g, pic, robot, Some(settings.eps), markers, paths, title_extra, &[])?;
+    figures::aspect_map(png, &fig.figure())?;
+    Ok(())
+}
+
+/// The parts of an aspect figure (it borrows them).
+pub(super) struct MapFigure {
+    title: String,
+    x_label: String,
+    y_label: String,
+    xr: (f64, f64),
+    yr: (f64, f64),
+    n: usize,
+    ids: Vec<u32>,
+    legend: Vec<LegendEntry>,
+    curves: Vec<workspace::Segment>,
+    markers: Vec<Marker>,
+    paths: Vec<Polyline>,
+    note: Vec<String>,
+}
+
+impl MapFigure {
+    fn figure(&self) -> AspectFigure<'_> {
+        AspectFigure {
+            title: self.title.clone(),
+            x_label: self.x_label.clone(),
+            y_label: self.y_label.clone(),
+            raster: MapRaster { x_range: self.xr, y_range: self.yr, nx: self.n, ny: self.n, ids: &self.ids },
+            components: self.legend.clone(),
+            curves: &self.curves,
+            markers: self.markers.clone(),
+            paths: self.paths.clone(),
+            note: self.note.clone(),
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn map_figure(
+    g: &GridMap,
+    pic: &Picture,
+    robot: &Robot,
+    path_eps: Option<f64>,
+    markers: Vec<Marker>,
+    paths: Vec<Polyline>,
+    title_extra: &str,
+    extra: &[String],
+) -> Result<MapFigure> {
     let (a0, a1) = pic.ax;
     let axes = g.axes();
     let (j0, j1) = (axes[a0].joint, axes[a1].joint);
     let xr = axis_range(g, a0);
     let yr = axis_range(g, a1);
     let at: Vec<f64> = axes.iter().map(|ax| pic.base[ax.joint]).collect();
-    let (nx, ny) = (800, 800);
-    let ids = g.slice(a0, a1, &at, nx, ny);
+    let n = 800;
+    let ids = g.slice(a0, a1, &at, n, n);
     let comps = g.components();
     let axis_joints: Vec<usize> = axes.iter().map(|a| a.joint).collect();
-    let legend = legend_for(&comps, &ids, &axis_joints, 14);
+    let legend = legend_for(&comps, &ids, &axis_joints, 2 * figures::COLORS_PER_SIGN);
     // Sample the curves slightly beyond periodic ranges so a curve on the border is drawn.
     let pad =
         |r: (f64, f64), p: bool| if p { (r.0 - 0.01 * (r.1 - r.0), r.1 + 0.01 * (r.1 - r.0)) } else { r };
@@ -510,26 +725,83 @@ pub(super) fn draw_map(
         707,
         707,
     );
-    let mut note = vec![
-        format!("robot {}", robot.name),
-        format!("domain {}, {} mode", settings.domain, mode_name(settings)),
-        format!("eps = {:e}", settings.eps),
-        format!("grid {}", axes.iter().map(|a| a.n.to_string()).collect::<Vec<_>>().join(" x ")),
-        format!("{} components in the map", comps.len()),
-    ];
-    note.extend(pic.note.iter().cloned());
-    let fig = AspectFigure {
-        title: format!("Aspects of {}{}", robot.name, title_extra),
+    let mut in_pic: Vec<u32> = ids.iter().copied().filter(|&i| i != NONE).collect();
+    in_pic.sort_unstable();
+    in_pic.dedup();
+    let mut extra_lines: Vec<String> = extra.to_vec();
+    if legend.len() < in_pic.len() {
+        extra_lines.push(format!(
+            "{} of the {} components in this picture listed (others grey)",
+            legend.len(),
+            in_pic.len()
+        ));
+    }
+    extra_lines.extend(pic.note.iter().cloned());
+    let grid: Vec<usize> = axes.iter().map(|a| a.n).collect();
+    let note = map_caption(&robot.name, g.settings(), &grid, comps.len(), path_eps, &extra_lines);
+    let title = if pic.fixed.is_empty() {
+        format!("Aspects of {}{}", robot.name, title_extra)
+    } else {
+        format!("Aspects of {}, {}-{} slice{}", robot.name, joint_name(j0), joint_name(j1), title_extra)
+    };
+    Ok(MapFigure {
+        title,
         x_label: format!("{} [rad]", joint_name(j0)),
         y_label: format!("{} [rad]", joint_name(j1)),
-        raster: MapRaster { x_range: xr, y_range: yr, nx, ny, ids: &ids },
-        components: legend,
-        curves: &curves,
+        xr,
+        yr,
+        n,
+        ids,
+        legend,
+        curves,
         markers,
         paths,
         note,
-    };
-    figures::aspect_map(png, &fig)?;
+    })
+}
+
+/// The picture of one planned motion on the map `g` (`plan --out`, `scan --plan --out`):
+/// start and goal, the path (configurations `qs` at times `t`, s), and for a map with more
+/// than two relevant joints, where the picture is a slice at `q0`, the trace strip with the
+/// true `s det(D J)` along the path and its distance from the slice. `job` names the problem
+/// in the title (e.g. `AMC`, `PtP`), `eps` is the eps the path was planned with.
+// Called by `plancmd::path_on_map` (plan --out and scan --plan --out) once it delegates here.
+#[allow(clippy::too_many_arguments, dead_code)]
+pub(crate) fn path_picture(
+    g: &GridMap,
+    robot: &Robot,
+    q0: &[f64],
+    qt: &[f64],
+    t: &[f64],
+    qs: &[Vec<f64>],
+    label: &str,
+    job: &str,
+    eps: f64,
+    png: &std::path::Path,
+) -> Result<()> {
+    let pic = picture_axes(g, None, Some(q0))?;
+    let view = MapView::new(g, pic.ax);
+    let (x0, y0) = view.point(q0);
+    let (x1, y1) = view.point(qt);
+    let markers = vec![
+        Marker { x: x0, y: y0, label: "q0".into(), filled: true },
+        Marker { x: x1, y: y1, label: "qT".into(), filled: true },
+    ];
+    let refs: Vec<&[f64]> = qs.iter().map(|q| q.as_slice()).collect();
+    let paths = vec![Polyline { pieces: view.pieces(refs.iter().copied()), label: label.to_string() }];
+    let title_extra = format!(": {job} path (eps {eps:e})");
+    let mut extra = Vec::new();
+    if !pic.fixed.is_empty() {
+        extra.push("path drawn projected onto the slice;".to_string());
+        extra.push("the strip below holds along it".to_string());
+    }
+    let fig = map_figure(g, &pic, robot, Some(eps), markers, paths, &title_extra, &extra)?;
+    let strip = (!pic.fixed.is_empty()).then(|| TraceStrip {
+        t_label: "t [s]".into(),
+        eps,
+        traces: vec![path_trace(g, &pic, label, t, &refs)],
+    });
+    figures::aspect_map_with_traces(png, &fig.figure(), strip.as_ref())?;
     Ok(())
 }
 
@@ -700,32 +972,66 @@ pub fn connect_cmd(a: ConnectArgs) -> Result<ExitCode> {
             Some(i) => format!("q0 = {}", i + 1),
             None => "q0".into(),
         };
-        let mut markers = vec![Marker { x: x0, y: y0, label, filled: true }];
+        // Markers: (x, y, IKS numbers free, IKS numbers in collision, filled).
+        let mut spots: Vec<(f64, f64, Vec<usize>, Vec<usize>, bool)> = Vec::new();
         for (i, s) in sols.iter().enumerate() {
             if Some(i) == start_iks {
                 continue;
             }
             let loc_s = map.locate(&s.q)?;
             let same = l0.component().is_some() && loc_s.component() == l0.component();
-            let tag = if matches!(loc_s, Location::Collision { .. }) { " (in collision)" } else { "" };
+            let hit = matches!(loc_s, Location::Collision { .. });
             let (x, y) = view.point(&s.q);
             // Copies that differ only in other joints coincide in the picture: one marker.
-            if let Some(m) = markers.iter_mut().find(|m| (m.x - x).abs() < 1e-6 && (m.y - y).abs() < 1e-6) {
-                m.label.push_str(&format!(",{}{tag}", i + 1));
-                m.filled |= same;
-                continue;
-            }
-            markers.push(Marker { x, y, label: format!("{}{tag}", i + 1), filled: same });
+            let k = match spots.iter().position(|m| (m.0 - x).abs() < 1e-6 && (m.1 - y).abs() < 1e-6) {
+                Some(k) => k,
+                None => {
+                    spots.push((x, y, Vec::new(), Vec::new(), false));
+                    spots.len() - 1
+                }
+            };
+            if hit { &mut spots[k].3 } else { &mut spots[k].2 }.push(i + 1);
+            spots[k].4 |= same;
         }
-        let paths: Vec<Polyline> = results
+        let mut markers = vec![Marker { x: x0, y: y0, label, filled: true }];
+        let join = |v: &[usize]| v.iter().map(|i| i.to_string()).collect::<Vec<_>>().join(",");
+        for (x, y, free, hit, filled) in spots {
+            let label = match (free.is_empty(), hit.is_empty()) {
+                (_, true) => join(&free),
+                (true, false) => format!("{} (in collision)", join(&hit)),
+                (false, false) => format!("{}; {} in collision", join(&free), join(&hit)),
+            };
+            markers.push(Marker { x, y, label, filled });
+        }
+        let drawn: Vec<&(usize, PathResult)> =
+            results.iter().filter(|(_, p)| p.waypoints.len() >= 2 && p.length > 1e-6).collect();
+        let paths: Vec<Polyline> = drawn
             .iter()
-            .filter(|(_, p)| p.waypoints.len() >= 2 && p.length > 1e-6)
             .map(|(i, p)| Polyline {
                 pieces: view.pieces(p.waypoints.iter().map(|w| w.as_slice())),
                 label: format!("path q0 -> IKS {} ({:.2} rad)", i + 1, p.length),
             })
             .collect();
-        draw_map(g, &pic, png, &robot, &pic_settings, markers, paths, " with IKS")?;
+        let extra = match &a.map.scene {
+            Some(scene) => scene_caption(
+                &scene.file_name().map(|f| f.to_string_lossy().to_string()).unwrap_or_default(),
+                &evidence.to_string(),
+            ),
+            None => Vec::new(),
+        };
+        let fig = map_figure(g, &pic, &robot, None, markers, paths, " with IKS", &extra)?;
+        let strip = (!pic.fixed.is_empty() && !drawn.is_empty()).then(|| TraceStrip {
+            t_label: "s [rad] (path length)".into(),
+            eps: pic_settings.eps,
+            traces: drawn
+                .iter()
+                .map(|(i, p)| {
+                    let qs: Vec<&[f64]> = p.waypoints.iter().map(|w| w.as_slice()).collect();
+                    path_trace(g, &pic, &format!("IKS {}", i + 1), &arc_length(&qs), &qs)
+                })
+                .collect(),
+        });
+        figures::aspect_map_with_traces(png, &fig.figure(), strip.as_ref())?;
     }
     if a.json {
         print_json(&json!({
@@ -800,5 +1106,87 @@ fn describe(l: &Location) -> String {
         Location::Blocked { mu } => format!("blocked: not joined to the map (mu {mu:.3e})"),
         Location::OutsideLimits => "outside the joint limits".into(),
         Location::Collision { pair, .. } => format!("in collision: {pair}"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use cuspidal::robot;
+
+    fn grid(name: &str, domain: Domain, res: usize) -> GridMap {
+        let r = robot::bundled(name).unwrap();
+        let s = AspectSettings { domain, resolution: vec![res], ..AspectSettings::default() };
+        GridMap::build(&r, &s).unwrap()
+    }
+
+    /// Issue 14.10: the CRX picture's default slice is not the wrist singularity q4 = q5 = 0
+    /// (where det J vanishes on the whole slice), and most of it has mu >= eps.
+    #[test]
+    fn default_slice_of_the_crx_is_not_singular() {
+        let g = grid("crx10ial", Domain::Limits, 8);
+        let pic = picture_axes(&g, None, None).unwrap();
+        assert_eq!(pic.fixed.len(), 2, "q4 and q5 are fixed: {:?}", pic.fixed);
+        assert!(pic.fixed.iter().all(|&(_, v)| v.abs() > 0.1), "{:?}", pic.fixed);
+        assert!(pic.nonsingular > 0.5, "mu >= eps on {} of the default slice", pic.nonsingular);
+        // What the old default (every unset joint 0) drew: no cell above eps.
+        let zero = vec![0.0; g.robot().dof()];
+        assert!(nonsingular_fraction(&g, pic.ax, &zero, g.settings().eps) < 0.01);
+        assert!(pic.note.iter().any(|l| l.starts_with("slice at q4 = ")), "{:?}", pic.note);
+        // An explicit --slice is kept as given.
+        let pic = picture_axes(&g, Some("q4=0.3,q5=0"), None).unwrap();
+        assert_eq!(pic.fixed, vec![(3, 0.3), (4, 0.0)]);
+    }
+
+    /// Issue 14.11: the caption names the domain and mode of the map that was drawn, not the
+    /// defaults of whoever asks for the picture (the planner passes default aspect settings).
+    #[test]
+    fn caption_comes_from_the_map() {
+        let g = grid("orth3r", Domain::Torus, 64);
+        let pic = picture_axes(&g, None, None).unwrap();
+        let planner_settings = AspectSettings { eps: 2e-3, ..AspectSettings::default() };
+        assert_eq!(planner_settings.domain, Domain::Limits);
+        let fig =
+            map_figure(&g, &pic, g.robot(), Some(planner_settings.eps), Vec::new(), Vec::new(), "", &[])
+                .unwrap();
+        assert!(fig.note.contains(&"domain torus, grid mode".to_string()), "{:?}", fig.note);
+        assert!(!fig.note.iter().any(|l| l.contains("limits")), "{:?}", fig.note);
+        assert!(fig.note.contains(&"path checked with eps = 2e-3".to_string()), "{:?}", fig.note);
+        assert!(fig.note.contains(&"grid 64 x 64".to_string()), "{:?}", fig.note);
+        let c = scene_caption("block.toml", "roadmap");
+        assert!(c[0].contains("roadmap") && c[0].contains("block.toml"), "{c:?}");
+        assert!(c[1].contains("obstacles not drawn"), "{c:?}");
+    }
+
+    /// Issue 14.9: the trace says what holds along the path (s det(DJ) and the distance from
+    /// the slice), whatever the slice shows.
+    #[test]
+    fn path_trace_follows_the_path_not_the_slice() {
+        let g = grid("crx10ial", Domain::Limits, 8);
+        let q0 = [-0.7135, 3.1168, 0.9131, -1.2181, -2.1943, -1.2099];
+        let pic = picture_axes(&g, None, Some(&q0)).unwrap();
+        assert_eq!(pic.fixed, vec![(3, q0[3]), (4, q0[4])]);
+        // Move q4 and q5 away from the slice, then back.
+        let qs: Vec<Vec<f64>> = (0..=10)
+            .map(|k| {
+                let s = (std::f64::consts::PI * k as f64 / 10.0).sin();
+                let mut q = q0.to_vec();
+                q[3] += 0.8 * s;
+                q[4] += 0.5 * s;
+                q
+            })
+            .collect();
+        let refs: Vec<&[f64]> = qs.iter().map(|q| q.as_slice()).collect();
+        let t = arc_length(&refs);
+        let tr = path_trace(&g, &pic, "test", &t, &refs);
+        assert_eq!(tr.sdet.len(), 11);
+        assert!(tr.sdet[0] > 0.0, "s det(DJ) starts positive");
+        let r = g.robot();
+        for (q, v) in refs.iter().zip(&tr.sdet) {
+            assert!((v.abs() - cuspidal::kinematics::manipulability(r, q)).abs() < 1e-12);
+        }
+        assert!(tr.slice_distance[0] < 1e-12 && tr.slice_distance[10] < 1e-9);
+        assert!((tr.slice_distance[5] - 0.8).abs() < 1e-9, "{:?}", tr.slice_distance);
+        assert!(t.windows(2).all(|w| w[1] >= w[0]));
     }
 }

@@ -94,8 +94,8 @@ pub(crate) fn value_chart<'a, 'b>(
         .y_desc(y.0)
         .label_style(font(18))
         .axis_desc_style(font(22))
-        .x_label_formatter(&|v| format!("{v:.2}"))
-        .y_label_formatter(&|v| format!("{v:.2}"))
+        .x_label_formatter(&|v| num_label(*v, 2))
+        .y_label_formatter(&|v| num_label(*v, 2))
         .draw()
         .map_err(|x| e(&x))?;
     Ok(chart)
@@ -122,11 +122,70 @@ where
     })
 }
 
+/// The minus sign of every figure label (U+2212), so tick labels, legends and notes agree.
+pub const MINUS: char = '\u{2212}';
+
+/// `v` with `decimals` decimals for a figure label: the typographic minus sign ([`MINUS`]),
+/// and never a negative zero (`-0.0` is printed `0.0`).
+pub fn num_label(v: f64, decimals: usize) -> String {
+    let s = format!("{v:.decimals$}");
+    // A value that rounds to zero prints without its sign.
+    if s.trim_start_matches('-').chars().all(|c| c == '0' || c == '.') {
+        return s.trim_start_matches('-').to_string();
+    }
+    s.replace('-', &MINUS.to_string())
+}
+
+/// `text` with every ASCII hyphen-minus that stands for a minus sign (before a digit, after a
+/// space, `=`, `(` or the start) replaced by [`MINUS`]: numbers in notes and legends print
+/// like the tick labels.
+pub fn minus_signs(text: &str) -> String {
+    let c: Vec<char> = text.chars().collect();
+    let mut out = String::with_capacity(text.len());
+    for (i, &ch) in c.iter().enumerate() {
+        let before_ok = i == 0 || matches!(c[i - 1], ' ' | '=' | '(' | ',' | '[');
+        let after_digit = c.get(i + 1).is_some_and(|d| d.is_ascii_digit() || *d == '.');
+        out.push(if ch == '-' && before_ok && after_digit { MINUS } else { ch });
+    }
+    out
+}
+
+/// Break `text` into lines no wider than `max_px` when drawn in `style` on `area` (at spaces;
+/// a single word wider than the limit is cut with an ellipsis), so no label runs off a figure.
+pub(crate) fn wrap_text<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    text: &str,
+    style: &TextStyle,
+    max_px: u32,
+) -> Vec<String> {
+    let width = |s: &str| area.estimate_text_size(s, style).map(|(w, _)| w).unwrap_or(0);
+    let mut lines: Vec<String> = Vec::new();
+    let mut cur = String::new();
+    for word in text.split(' ') {
+        let cand = if cur.is_empty() { word.to_string() } else { format!("{cur} {word}") };
+        if width(&cand) <= max_px || cur.is_empty() {
+            cur = cand;
+        } else {
+            lines.push(std::mem::take(&mut cur));
+            cur = word.to_string();
+        }
+    }
+    lines.push(cur);
+    for l in &mut lines {
+        while width(l) > max_px && l.chars().count() > 2 {
+            l.pop();
+            l.pop();
+            l.push('…');
+        }
+    }
+    lines
+}
+
 /// Label for a multiple of `pi/2` (`-2π`, `-3π/2`, ..., `2π`), else a decimal.
 pub fn pi_label(v: f64) -> String {
     let k = v / (std::f64::consts::PI / 2.0);
     if (k - k.round()).abs() > 1e-6 {
-        return format!("{v:.2}");
+        return num_label(v, 2);
     }
     match k.round() as i64 {
         0 => "0".into(),
@@ -156,6 +215,7 @@ pub fn pi_ticks(lo: f64, hi: f64, max: usize) -> Vec<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::f64::consts::FRAC_PI_2 as PI_2;
 
     #[test]
     fn labels() {
@@ -166,6 +226,20 @@ mod tests {
         assert_eq!(pi_label(2.0 * PI), "2π");
         assert_eq!(pi_label(-3.0 * PI / 2.0), "−3π/2");
         assert_eq!(pi_ticks(-PI, PI, 9).len(), 5);
+        assert_eq!(pi_label(-1.0), "\u{2212}1.00");
+    }
+
+    /// No tick says `-0.0`, and negative numbers use the same minus sign as the pi labels.
+    #[test]
+    fn no_negative_zero_and_one_minus_sign() {
+        assert_eq!(num_label(-0.0, 1), "0.0");
+        assert_eq!(num_label(-0.04, 1), "0.0");
+        assert_eq!(num_label(-1e-17, 2), "0.00");
+        assert_eq!(num_label(-0.2, 1), "\u{2212}0.2");
+        assert_eq!(num_label(1.25, 2), "1.25");
+        assert!(pi_label(-PI_2).starts_with(MINUS));
+        assert_eq!(minus_signs("slice at q4 = -1.218, q5 = 2"), "slice at q4 = \u{2212}1.218, q5 = 2");
+        assert_eq!(minus_signs("q0 -> qT, eps = 1e-3"), "q0 -> qT, eps = 1e-3");
     }
 
     #[test]

@@ -37,6 +37,7 @@ impl RowClass {
         }
     }
 
+    /// Legend text of the class.
     fn label(self) -> &'static str {
         match self {
             RowClass::Cuspidal => "cuspidal (map and cusps agree)",
@@ -68,6 +69,23 @@ impl RowClass {
             _ if map => RowClass::Cuspidal,
             _ => RowClass::NonCuspidal,
         }
+    }
+}
+
+/// Axis label of a sweep parameter with its unit: DH lengths (`a*`, `d*`, `r*`) in m, angles
+/// (`alpha*`, `theta*`, `offset*`) in rad; other names are left as they are.
+pub fn param_axis_label(name: &str) -> String {
+    let angle = ["alpha", "theta", "offset"].iter().any(|p| name.starts_with(p));
+    let length = !angle
+        && matches!(name.chars().next(), Some('a' | 'd' | 'r'))
+        && name[1..].chars().all(|c| c.is_ascii_digit())
+        && name.len() > 1;
+    if angle {
+        format!("{name} [rad]")
+    } else if length {
+        format!("{name} [m]")
+    } else {
+        name.to_string()
     }
 }
 
@@ -132,7 +150,8 @@ pub fn classification_map(
     let e = |e: &dyn std::fmt::Debug| format!("{e:?}");
     write_png(path, 1240, 860, |root| {
         let (left, right) = root.split_horizontally(860);
-        let mut chart = super::value_chart(&left, title, (x, xr.clone()), (y, yr.clone()))?;
+        let (xl, yl) = (param_axis_label(x), param_axis_label(y));
+        let mut chart = super::value_chart(&left, title, (&xl, xr.clone()), (&yl, yr.clone()))?;
         chart
             .draw_series(pts.iter().map(|&(px, py, c)| {
                 Rectangle::new([(px - hx, py - hy), (px + hx, py + hy)], c.color().filled())
@@ -183,10 +202,27 @@ pub fn classification_map(
             yy += 22;
         }
         for (n, v) in filter {
-            right.draw(&Text::new(format!("{n} = {v}"), (10, yy), font(15))).map_err(|x| e(&x))?;
+            let unit = param_axis_label(n).strip_prefix(n.as_str()).unwrap_or("").replace(['[', ']'], "");
+            let line = super::minus_signs(&format!("{n} = {v}{unit}"));
+            right.draw(&Text::new(line, (10, yy), font(15))).map_err(|x| e(&x))?;
             yy += 22;
         }
         Ok(())
     })?;
     Ok((pts.len(), agree))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Issue 14.12: sweep-map axes carry units.
+    #[test]
+    fn axis_labels_have_units() {
+        assert_eq!(param_axis_label("a2"), "a2 [m]");
+        assert_eq!(param_axis_label("d3"), "d3 [m]");
+        assert_eq!(param_axis_label("alpha1"), "alpha1 [rad]");
+        assert_eq!(param_axis_label("offset2"), "offset2 [rad]");
+        assert_eq!(param_axis_label("margin"), "margin");
+    }
 }

@@ -35,7 +35,8 @@ const COLORS: [RGBColor; 6] = [
     RGBColor(140, 86, 75),
 ];
 
-/// Draw the two-panel figure (1200 x 900 px) into `path` (PNG, written atomically).
+/// Draw the two-panel figure (1200 x 900 px) into `path` (PNG, written atomically). The legend
+/// (one entry per joint, shared by both panels) stands right of the panels, outside the data.
 pub fn jerk_torque(path: &Path, fig: &JerkTorqueFigure) -> Result<(), PlotError> {
     let ns = fig.t.len();
     if ns < 2 || fig.jerk.iter().chain(&fig.torque).any(|s| s.len() != ns) || fig.jerk.len() > COLORS.len() {
@@ -43,34 +44,47 @@ pub fn jerk_torque(path: &Path, fig: &JerkTorqueFigure) -> Result<(), PlotError>
     }
     let t_end = fig.t[ns - 1].max(1e-9);
     write_png(path, 1200, 900, |root| {
-        let panels = root.split_evenly((2, 1));
-        for (p, (area, (series, label))) in
-            panels.iter().zip([(&fig.jerk, "jerk / jerk_max"), (&fig.torque, "τ / τ_max")]).enumerate()
+        let title = super::minus_signs(&fig.title);
+        let lines = super::wrap_text(root, &title, &font(24), 1160);
+        let top = 12 + 30 * lines.len() as i32;
+        for (k, l) in lines.iter().enumerate() {
+            use plotters::style::text_anchor::{HPos, Pos, VPos};
+            root.draw(&Text::new(
+                l.clone(),
+                (600, 10 + 30 * k as i32),
+                font(24).pos(Pos::new(HPos::Center, VPos::Top)),
+            ))
+            .map_err(err)?;
+        }
+        let body = root.margin(top as u32, 0, 0, 0);
+        let (plots, legend) = body.split_horizontally(1060);
+        let panels = plots.split_evenly((2, 1));
+        for (area, (series, label)) in
+            panels.iter().zip([(&fig.jerk, "jerk / jerk_max"), (&fig.torque, "τ / τ_max")])
         {
-            let mut b = ChartBuilder::on(area);
-            b.margin(14).x_label_area_size(50).y_label_area_size(70);
-            if p == 0 {
-                b.caption(&fig.title, font(24));
-            }
-            let mut chart = b.build_cartesian_2d(0.0..t_end, -1.1..1.1).map_err(err)?;
+            let mut chart = ChartBuilder::on(area)
+                .margin(14)
+                .x_label_area_size(50)
+                .y_label_area_size(70)
+                .build_cartesian_2d(0.0..t_end, -1.1..1.1)
+                .map_err(err)?;
             chart
                 .configure_mesh()
                 .x_desc("t (s)")
                 .y_desc(label)
                 .label_style(font(18))
                 .axis_desc_style(font(20))
+                .x_label_formatter(&|v| super::num_label(*v, 1))
+                .y_label_formatter(&|v| super::num_label(*v, 1))
                 .draw()
                 .map_err(err)?;
             for (i, s) in series.iter().enumerate() {
-                let c = COLORS[i];
                 chart
                     .draw_series(LineSeries::new(
                         fig.t.iter().copied().zip(s.iter().copied()),
-                        c.stroke_width(2),
+                        COLORS[i].stroke_width(2),
                     ))
-                    .map_err(err)?
-                    .label(format!("joint {}", i + 1))
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(3)));
+                    .map_err(err)?;
             }
             for lim in [-1.0, 1.0] {
                 chart
@@ -80,15 +94,22 @@ pub fn jerk_torque(path: &Path, fig: &JerkTorqueFigure) -> Result<(), PlotError>
                     ))
                     .map_err(err)?;
             }
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .label_font(font(16))
-                .position(SeriesLabelPosition::LowerRight)
-                .draw()
-                .map_err(err)?;
         }
+        let mut y = 40;
+        legend.draw(&Text::new("joints", (8, y), font(18))).map_err(err)?;
+        y += 30;
+        for i in 0..fig.jerk.len() {
+            legend
+                .draw(&PathElement::new(vec![(8, y + 9), (38, y + 9)], COLORS[i].stroke_width(3)))
+                .map_err(err)?;
+            legend.draw(&Text::new(format!("joint {}", i + 1), (46, y), font(16))).map_err(err)?;
+            y += 26;
+        }
+        y += 10;
+        legend
+            .draw(&PathElement::new(vec![(8, y + 9), (38, y + 9)], BLACK.mix(0.5).stroke_width(1)))
+            .map_err(err)?;
+        legend.draw(&Text::new("limit ±1", (46, y), font(16))).map_err(err)?;
         Ok(())
     })
 }
