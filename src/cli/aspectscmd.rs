@@ -625,6 +625,26 @@ pub(super) fn path_trace(g: &GridMap, pic: &Picture, label: &str, t: &[f64], qs:
     }
 }
 
+/// The polyline through `waypoints` with extra points so that no step is longer than `step`
+/// (rad, joint-space norm): a trace sampled only at the waypoints would miss what happens
+/// between them.
+pub(super) fn densify(waypoints: &[Vec<f64>], step: f64) -> Vec<Vec<f64>> {
+    let mut out: Vec<Vec<f64>> = Vec::new();
+    for (k, w) in waypoints.iter().enumerate() {
+        if k > 0 {
+            let p = &waypoints[k - 1];
+            let len = w.iter().zip(p).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt();
+            let n = ((len / step).ceil() as usize).clamp(1, 10_000);
+            for i in 1..n {
+                let t = i as f64 / n as f64;
+                out.push(p.iter().zip(w).map(|(a, b)| a + t * (b - a)).collect());
+            }
+        }
+        out.push(w.clone());
+    }
+    out
+}
+
 /// Cumulative joint-space length (rad) of a polyline of configurations: the parameter of a
 /// trace whose path has no times.
 pub(super) fn arc_length(qs: &[&[f64]]) -> Vec<f64> {
@@ -1026,7 +1046,8 @@ pub fn connect_cmd(a: ConnectArgs) -> Result<ExitCode> {
             traces: drawn
                 .iter()
                 .map(|(i, p)| {
-                    let qs: Vec<&[f64]> = p.waypoints.iter().map(|w| w.as_slice()).collect();
+                    let dense = densify(&p.waypoints, 0.02);
+                    let qs: Vec<&[f64]> = dense.iter().map(|w| w.as_slice()).collect();
                     path_trace(g, &pic, &format!("IKS {}", i + 1), &arc_length(&qs), &qs)
                 })
                 .collect(),

@@ -188,6 +188,9 @@ pub struct TraceStrip {
     pub traces: Vec<PathTrace>,
 }
 
+/// The `det J = 0` line of the trace strip (grey: the first path is black).
+const ZERO_LINE: RGBColor = RGBColor(150, 150, 150);
+
 /// Height of the trace strip under an aspect map (px).
 const STRIP_H: u32 = 380;
 
@@ -413,7 +416,7 @@ fn draw_strip<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, st: &TraceStrip
             chart
                 .draw_series(std::iter::once(PathElement::new(
                     vec![(t_min, 0.0), (t_max, 0.0)],
-                    BLACK.stroke_width(1),
+                    ZERO_LINE.stroke_width(2),
                 )))
                 .map_err(err)?;
             chart
@@ -439,7 +442,7 @@ fn draw_strip<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, st: &TraceStrip
             LegendKind::Dashed(RGBColor(200, 0, 0)),
             format!("eps = {}", super::minus_signs(&format!("{:e}", st.eps))),
         ),
-        (LegendKind::Line(BLACK), "det J = 0".to_string()),
+        (LegendKind::Line(ZERO_LINE), "det J = 0".to_string()),
     ];
     for (i, tr) in st.traces.iter().enumerate() {
         let (kmin, min) =
@@ -464,7 +467,7 @@ fn draw_strip<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, st: &TraceStrip
     y += 32;
     for (kind, text) in &entries {
         draw_legend_key(&right, kind, 10, y)?;
-        for line in super::wrap_text(&right, text, &font(15), 280) {
+        for line in super::wrap_text(&right, text, &font(15), 270) {
             right.draw(&Text::new(line, (50, y), font(15))).map_err(err)?;
             y += 19;
         }
@@ -712,20 +715,38 @@ pub fn workspace(path: &Path, fig: &WorkspaceFigure) -> Result<(), PlotError> {
             }))
             .map_err(err)?;
         draw_markers(&mut chart, &fig.markers)?;
+        // Legend: only the categories the section has, one entry per colour (counts that
+        // share a colour are listed together), with their share of the workspace pixels.
+        let _ = seen;
+        let mut px = [[0usize; 2]; 9];
+        for &k in &keys {
+            px[(k / 2) as usize][(k % 2) as usize] += 1;
+        }
+        let inside: usize = px.iter().skip(1).flatten().sum();
         let mut entries = Vec::new();
-        for (c, row) in seen.iter().enumerate() {
-            for (same, &present) in row.iter().enumerate() {
-                if !present {
+        if px[0].iter().sum::<usize>() > 0 {
+            entries.push((LegendKind::Patch(WHITE), "outside the workspace (0 IKS)".to_string()));
+        }
+        for same in 0..2 {
+            for group in [1..3, 3..5, 5..7, 7..9] {
+                let cs: Vec<usize> = group.clone().filter(|&c| px[c][same] > 0).collect();
+                if cs.is_empty() {
                     continue;
                 }
-                let text = match (c, same) {
-                    (0, _) => "outside the workspace (0 IKS)".to_string(),
-                    (8, _) => "8 or more IKS".to_string(),
-                    (c, 1) if c >= 3 => format!("{c} IKS, >= 2 in one aspect"),
-                    (c, 1) => format!("{c} IKS, both in one aspect"),
-                    (c, _) => format!("{c} IKS"),
+                let n: usize = cs.iter().map(|&c| px[c][same]).sum();
+                let counts = cs
+                    .iter()
+                    .map(|&c| if c == 8 { "8+".to_string() } else { c.to_string() })
+                    .collect::<Vec<_>>()
+                    .join(" or ");
+                let share = 100.0 * n as f64 / inside.max(1) as f64;
+                let share = if share >= 0.1 { format!("{share:.1} %") } else { format!("{n} px") };
+                let text = match (same, cs.iter().all(|&c| c <= 2)) {
+                    (0, _) => format!("{counts} IKS ({share})"),
+                    (_, true) => format!("{counts} IKS, both in one aspect ({share})"),
+                    _ => format!("{counts} IKS, >= 2 in one aspect ({share})"),
                 };
-                entries.push((LegendKind::Patch(count_color(c as u16, 2 * same as u16)), text));
+                entries.push((LegendKind::Patch(count_color(cs[0] as u16, 2 * same as u16)), text));
             }
         }
         entries.push((LegendKind::Line(BLACK), "critical values (image of det J = 0)".into()));
