@@ -289,7 +289,9 @@ fn wrap_pieces(
     pieces
 }
 
-/// Components listed in a picture: those covering at least 0.05 % of the raster, largest first.
+/// Components listed in a picture: every one with a pixel in the raster, largest first, at most
+/// [`figures::COLORS_PER_SIGN`] of each sign (each gets a colour of its own; the rest are grey
+/// and the caption says how many were listed).
 fn legend_for(comps: &[Component], ids: &[u32], axes: &[usize], max: usize) -> Vec<LegendEntry> {
     let mut px = vec![0usize; comps.len()];
     for &id in ids {
@@ -297,7 +299,7 @@ fn legend_for(comps: &[Component], ids: &[u32], axes: &[usize], max: usize) -> V
             px[id as usize] += 1;
         }
     }
-    let mut order: Vec<usize> = (0..comps.len()).filter(|&c| px[c] * 2000 >= ids.len()).collect();
+    let mut order: Vec<usize> = (0..comps.len()).filter(|&c| px[c] > 0).collect();
     order.sort_by_key(|&c| std::cmp::Reverse(px[c]));
     // At most `COLORS_PER_SIGN` of each sign: each listed component has a colour of its own.
     let (mut np, mut nn) = (0, 0);
@@ -316,10 +318,17 @@ fn legend_for(comps: &[Component], ids: &[u32], axes: &[usize], max: usize) -> V
                 id: cc.id,
                 sign: cc.sign,
                 label: format!(
-                    "#{} det J {} 0, {:.1} %, {}",
+                    "#{} det J {} 0, {}, {}",
                     cc.id,
                     if cc.sign > 0 { ">" } else { "<" },
-                    100.0 * cc.volume / total_vol,
+                    {
+                        let f = 100.0 * cc.volume / total_vol;
+                        if f >= 0.1 {
+                            format!("{f:.1} %")
+                        } else {
+                            format!("{f:.2} %")
+                        }
+                    },
                     if cc.wraps.iter().any(|&w| w) {
                         format!("wraps {}", wraps_str(cc, axes))
                     } else {
