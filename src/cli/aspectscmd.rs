@@ -295,7 +295,7 @@ fn wrap_pieces(
 fn legend_for(comps: &[Component], ids: &[u32], axes: &[usize], max: usize) -> Vec<LegendEntry> {
     let mut px = vec![0usize; comps.len()];
     for &id in ids {
-        if id != NONE {
+        if id != NONE && (id as usize) < comps.len() {
             px[id as usize] += 1;
         }
     }
@@ -606,7 +606,7 @@ pub(super) fn map_caption(
 pub(super) fn scene_caption(scene: &str, evidence: &str) -> Vec<String> {
     vec![
         format!("paths and verdicts: roadmap over all joints with scene {scene} ({evidence} evidence)"),
-        "background: the collision-free grid map of the relevant joints, obstacles not drawn; IKS marked in collision are blocked by them".into(),
+        "background: the grid map of the relevant joints; collisions drawn in this plane only (the roadmap's paths also move the other joints)".into(),
     ]
 }
 
@@ -730,6 +730,27 @@ fn map_figure(
     title_extra: &str,
     extra: &[String],
 ) -> Result<MapFigure> {
+    map_figure_with(g, pic, robot, path_eps, markers, paths, title_extra, extra, None)
+}
+
+/// Id of the "in collision" region of a picture.
+const COLL: u32 = u32::MAX - 1;
+
+/// [`map_figure`] with, when `collision` is given, the configurations of the picture's plane
+/// (the other joints at `pic`'s base) in collision shaded dark grey and listed with `collision`'s
+/// legend text.
+#[allow(clippy::too_many_arguments)]
+fn map_figure_with(
+    g: &GridMap,
+    pic: &Picture,
+    robot: &Robot,
+    path_eps: Option<f64>,
+    markers: Vec<Marker>,
+    paths: Vec<Polyline>,
+    title_extra: &str,
+    extra: &[String],
+    collision: Option<(&cuspidal::collision::CollisionModel, String)>,
+) -> Result<MapFigure> {
     let (a0, a1) = pic.ax;
     let axes = g.axes();
     let (j0, j1) = (axes[a0].joint, axes[a1].joint);
@@ -737,10 +758,38 @@ fn map_figure(
     let yr = axis_range(g, a1);
     let at: Vec<f64> = axes.iter().map(|ax| pic.base[ax.joint]).collect();
     let n = 800;
-    let ids = g.slice(a0, a1, &at, n, n);
+    let mut ids = g.slice(a0, a1, &at, n, n);
+    let (mut coll_entry, mut coll_note) = (None, None);
+    if let Some((cm, text)) = &collision {
+        use rayon::prelude::*;
+        // Checked on a 400 x 400 raster (each check covers 2 x 2 picture samples).
+        let m = n / 2;
+        let hit: Vec<bool> = (0..m * m)
+            .into_par_iter()
+            .map(|p| {
+                let (iy, ix) = (p / m, p % m);
+                let mut q = pic.base.clone();
+                q[j0] = xr.0 + (ix as f64 + 0.5) * (xr.1 - xr.0) / m as f64;
+                q[j1] = yr.0 + (iy as f64 + 0.5) * (yr.1 - yr.0) / m as f64;
+                cm.first_collision(&q).is_some()
+            })
+            .collect();
+        for (k, id) in ids.iter_mut().enumerate() {
+            let (iy, ix) = (k / n, k % n);
+            if hit[(iy / 2) * m + ix / 2] {
+                *id = COLL;
+            }
+        }
+        if hit.iter().any(|&h| h) {
+            coll_entry = Some(LegendEntry { id: COLL, sign: 0, label: text.clone() });
+        } else {
+            coll_note = Some(format!("nothing {text}"));
+        }
+    }
     let comps = g.components();
     let axis_joints: Vec<usize> = axes.iter().map(|a| a.joint).collect();
-    let legend = legend_for(&comps, &ids, &axis_joints, 2 * figures::COLORS_PER_SIGN);
+    let mut legend = legend_for(&comps, &ids, &axis_joints, 2 * figures::COLORS_PER_SIGN);
+    legend.extend(coll_entry);
     // Sample the curves slightly beyond periodic ranges so a curve on the border is drawn.
     let pad =
         |r: (f64, f64), p: bool| if p { (r.0 - 0.01 * (r.1 - r.0), r.1 + 0.01 * (r.1 - r.0)) } else { r };
@@ -754,14 +803,15 @@ fn map_figure(
         707,
         707,
     );
-    let mut in_pic: Vec<u32> = ids.iter().copied().filter(|&i| i != NONE).collect();
+    let mut in_pic: Vec<u32> = ids.iter().copied().filter(|&i| i != NONE && i != COLL).collect();
     in_pic.sort_unstable();
     in_pic.dedup();
     let mut extra_lines: Vec<String> = extra.to_vec();
-    if legend.len() < in_pic.len() {
+    extra_lines.extend(coll_note);
+    let listed = legend.iter().filter(|e| e.id != COLL).count();
+    if listed < in_pic.len() {
         extra_lines.push(format!(
-            "{} of the {} components in this picture listed (others grey)",
-            legend.len(),
+            "{listed} of the {} components in this picture listed (others grey)",
             in_pic.len()
         ));
     }
@@ -1048,7 +1098,18 @@ pub fn connect_cmd(a: ConnectArgs) -> Result<ExitCode> {
             ),
             None => Vec::new(),
         };
-        let fig = map_figure(g, &pic, &robot, None, markers, paths, " with IKS", &extra)?;
+        let cm = match &a.map.scene {
+            Some(scene) => load_collision(&robot, Some(scene.as_path()))?,
+            None => None,
+        };
+        let coll = cm.as_deref().map(|m| {
+            let fixed: Vec<String> = (0..robot.dof())
+                .filter(|&j| j != view.j0 && j != view.j1)
+                .map(|j| format!("{} = {:.3}", joint_name(j), q0[j]))
+                .collect();
+            (m, format!("in collision at {} (q0)", fixed.join(", ")))
+        });
+        let fig = map_figure_with(g, &pic, &robot, None, markers, paths, " with IKS", &extra, coll)?;
         let strip = (!pic.fixed.is_empty() && !drawn.is_empty()).then(|| TraceStrip {
             t_label: "s [rad] (path length)".into(),
             eps: pic_settings.eps,
@@ -1185,7 +1246,7 @@ mod tests {
         assert!(fig.note.contains(&"grid 64 x 64".to_string()), "{:?}", fig.note);
         let c = scene_caption("block.toml", "roadmap");
         assert!(c[0].contains("roadmap") && c[0].contains("block.toml"), "{c:?}");
-        assert!(c[1].contains("obstacles not drawn"), "{c:?}");
+        assert!(c[1].contains("collisions drawn in this plane only"), "{c:?}");
     }
 
     /// Issue 14.9: the trace says what holds along the path (s det(DJ) and the distance from
