@@ -56,8 +56,9 @@ pub fn task_slice(path: &Path, fig: &SliceFigure) -> Result<(), PlotError> {
     let (hx, hy) = ((fig.x.2 - fig.x.1) / n as f64, (fig.y.2 - fig.y.1) / n as f64);
     write_png(path, 1200, 860, |root| {
         let (left, right) = root.split_horizontally(860);
+        let title = super::minus_signs(&fig.title);
         let mut chart =
-            super::value_chart(&left, &fig.title, (fig.x.0, fig.x.1..fig.x.2), (fig.y.0, fig.y.1..fig.y.2))?;
+            super::value_chart(&left, &title, (fig.x.0, fig.x.1..fig.x.2), (fig.y.0, fig.y.1..fig.y.2))?;
         let mut seen = std::collections::BTreeSet::new();
         chart
             .draw_series((0..n * n).map(|k| {
@@ -93,13 +94,19 @@ pub fn task_slice(path: &Path, fig: &SliceFigure) -> Result<(), PlotError> {
             right
                 .draw(&Rectangle::new([(10, yy), (40, yy + 18)], BLACK.stroke_width(1)))
                 .map_err(|x| e(&x))?;
-            right.draw(&Text::new(text, (50, yy), font(16))).map_err(|x| e(&x))?;
-            yy += 28;
+            let lines = super::wrap_text(&right, &text, &font(16).into(), 280);
+            for (k, l) in lines.iter().enumerate() {
+                right.draw(&Text::new(l.clone(), (50, yy + 19 * k as i32), font(16))).map_err(|x| e(&x))?;
+            }
+            yy += 28 + 19 * (lines.len() as i32 - 1);
         }
         yy += 20;
+        // Notes wrapped to the panel, so none runs off the image.
         for line in &fig.note {
-            right.draw(&Text::new(line.clone(), (10, yy), font(15))).map_err(|x| e(&x))?;
-            yy += 22;
+            for l in super::wrap_text(&right, &super::minus_signs(line), &font(15).into(), 320) {
+                right.draw(&Text::new(l, (10, yy), font(15))).map_err(|x| e(&x))?;
+                yy += 22;
+            }
         }
         Ok(())
     })
