@@ -886,6 +886,9 @@ pub(crate) fn path_picture(
 
 pub fn workspace_cmd(a: WorkspaceArgs) -> Result<ExitCode> {
     let robot = load_robot(&a.robot)?;
+    // the robot and the sizes first: the map of a 6R would be refused for its size instead
+    workspace::check_robot(&robot)?;
+    workspace::check_sizes(a.resolution, a.width).context("--width / --resolution")?;
     let settings = AspectSettings {
         domain: Domain::Torus,
         eps: a.eps,
@@ -980,12 +983,12 @@ fn parse_target(robot: &Robot, a: &ConnectArgs, q0: &[f64]) -> Result<Target> {
 
 pub fn connect_cmd(a: ConnectArgs) -> Result<ExitCode> {
     let robot = load_robot(&a.robot)?;
-    let q0 = parse_q(&robot, &a.q0, a.deg)?;
+    let q0 = parse_q_flag(&robot, &a.q0, "--q0", a.deg)?;
     let target = parse_target(&robot, &a, &q0)?;
     let settings = a.map.settings(&robot, a.domain)?;
     let res = ik::solve(&robot, &target, &IkSettings::default())?;
     let sols = match a.domain {
-        Domain::Limits => ik::with_copies(&robot, &res.solutions)
+        Domain::Limits => ik::try_with_copies(&robot, &res.solutions, &IkSettings::default())?
             .into_iter()
             .filter(|s| s.within_limits)
             .collect::<Vec<_>>(),
