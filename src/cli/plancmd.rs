@@ -231,7 +231,7 @@ fn pair(a: PairArgs) -> Result<ExitCode> {
         obj.insert("version".into(), json!(env!("CARGO_PKG_VERSION")));
     }
     if let Some(dir) = &a.opts.out {
-        write_outputs(Path::new(dir), &robot, &r, &summary, &s)?;
+        write_outputs(Path::new(dir), &robot, &r, &summary, &s, "pair")?;
     }
     if let Some(png) = &a.map_png {
         let view = SliceView { axes: &a.map_axes, paths: &a.map_path, png };
@@ -320,6 +320,7 @@ pub fn write_outputs(
     r: &OcpResult,
     summary: &serde_json::Value,
     s: &OcpSettings,
+    job: &str,
 ) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("--out: cannot create `{}`", dir.display()))?;
     write_atomic(&dir.join("summary.json"), serde_json::to_string_pretty(summary)?.as_bytes())?;
@@ -328,7 +329,13 @@ pub fn write_outputs(
     write_atomic(&dir.join("trajectory.csv"), trajectory_csv(robot, &samples).as_bytes())?;
     let n = robot.dof();
     let fig = JerkTorqueFigure {
-        title: format!("{}: T = {:.4} s ({})", robot.name, traj.duration(), r.status.as_str()),
+        title: format!(
+            "{} {job}: T = {:.4} s ({}), eps = {:e}",
+            robot.name,
+            traj.duration(),
+            r.status.as_str(),
+            s.eps
+        ),
         t: samples.iter().map(|x| x.t).collect(),
         jerk: (0..n)
             .map(|i| samples.iter().map(|x| x.jerk[i] / robot.joints[i].limits.jerk_max).collect())
@@ -434,7 +441,7 @@ fn ptp_cmd(a: PtpArgs) -> Result<ExitCode> {
     if let Some(b) = bar {
         b.finish_and_clear();
     }
-    report_plan(&robot, &rep, &a.opts, &s, map.as_ref())
+    report_plan(&robot, &rep, &a.opts, &s, map.as_ref(), "PtP")
 }
 
 fn amc_cmd(a: AmcArgs) -> Result<ExitCode> {
@@ -455,7 +462,7 @@ fn amc_cmd(a: AmcArgs) -> Result<ExitCode> {
     if let Some(b) = bar {
         b.finish_and_clear();
     }
-    report_plan(&robot, &rep, &a.opts, &s, map.as_ref())
+    report_plan(&robot, &rep, &a.opts, &s, map.as_ref(), "AMC")
 }
 
 fn report_plan(
@@ -464,6 +471,7 @@ fn report_plan(
     o: &OcpOpts,
     s: &OcpSettings,
     map: Option<&aspects::Aspects>,
+    job: &str,
 ) -> Result<ExitCode> {
     let with_map = map.is_some();
     let rows: Vec<serde_json::Value> = rep
@@ -501,9 +509,9 @@ fn report_plan(
                 if let Some(obj) = bs.as_object_mut() {
                     obj.insert("plan".into(), summary.clone());
                 }
-                write_outputs(dir, robot, &best.result, &bs, s)?;
+                write_outputs(dir, robot, &best.result, &bs, s, job)?;
                 if let (Some(aspects::Aspects::Grid(g)), Some(traj)) = (map, &best.result.trajectory) {
-                    path_on_map(g, robot, best, traj, s, &dir.join("path_on_aspects.png"))?;
+                    path_on_map(g, robot, best, traj, s, job, &dir.join("path_on_aspects.png"))?;
                 }
             }
             None => {
@@ -562,25 +570,14 @@ pub(crate) fn path_on_map(
     best: &plan::PairOutcome,
     traj: &ocp::Trajectory,
     s: &OcpSettings,
+    job: &str,
     png: &Path,
 ) -> Result<()> {
-    use super::aspectscmd::{draw_map, picture_axes, MapView};
-    use cuspidal::plot::figures::{Marker, Polyline};
-    let pic = picture_axes(g, None, Some(&best.q0))?;
-    let view = MapView::new(g, pic.ax);
-    let (x0, y0) = view.point(&best.q0);
-    let (x1, y1) = view.point(&best.qt);
-    let markers = vec![
-        Marker { x: x0, y: y0, label: "q0".into(), filled: true },
-        Marker { x: x1, y: y1, label: "qT".into(), filled: true },
-    ];
     let samples = traj.resample(robot, 10);
-    let paths = vec![Polyline {
-        pieces: view.pieces(samples.iter().map(|sm| &sm.q[..])),
-        label: format!("time-optimal path, T = {:.4} s", traj.duration()),
-    }];
-    let settings = aspects::AspectSettings { eps: s.eps, ..aspects::AspectSettings::default() };
-    draw_map(g, &pic, png, robot, &settings, markers, paths, " and the time-optimal path")
+    let t: Vec<f64> = samples.iter().map(|x| x.t).collect();
+    let qs: Vec<Vec<f64>> = samples.into_iter().map(|x| x.q).collect();
+    let label = format!("time-optimal path, T = {:.4} s", traj.duration());
+    super::aspectscmd::path_picture(g, robot, &best.q0, &best.qt, &t, &qs, &label, job, s.eps, png)
 }
 
 /// What `plan pair --map-png` draws.

@@ -314,7 +314,7 @@ fn plan_on_map(robot: &Robot, s: &ScanSettings, rep: &ScanReport, p: &WitnessPla
         pruned: false,
         result: p.result.clone(),
     };
-    super::plancmd::path_on_map(&map, robot, &outcome, traj, &p.settings, png)
+    super::plancmd::path_on_map(&map, robot, &outcome, traj, &p.settings, "AMC of the witness", png)
 }
 
 fn print_plan(plan: Option<&WitnessPlan>) {
@@ -425,7 +425,7 @@ pub fn scan(a: ScanArgs) -> Result<ExitCode> {
         match &plan {
             // summary.json, trajectory.csv and jerk_torque.png, as `plan --out` writes them.
             Some(p) => {
-                write_outputs(dir, &robot, &p.result, &summary, &p.settings)?;
+                write_outputs(dir, &robot, &p.result, &summary, &p.settings, "AMC of the witness")?;
                 if robot.dof() == 3 && a.opts.scene.is_none() {
                     plan_on_map(&robot, &s, &rep, p, &dir.join("path_on_aspects.png"))?;
                 }
