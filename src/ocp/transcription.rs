@@ -916,7 +916,7 @@ impl<'a> Problem<'a> {
     }
 
     /// Upper-triangular Hessian pattern `(row, col)` of the blocks, in the order
-    /// [`Problem::hessian_blocks`] fills values, followed by the diagonal of every variable.
+    /// [`Problem::hessian_values`] fills values, followed by the diagonal of every variable.
     pub fn hess_pattern(&self) -> Vec<(usize, usize)> {
         let mut pat = Vec::new();
         for k in 0..self.nint {
