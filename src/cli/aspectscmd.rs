@@ -87,6 +87,9 @@ impl MapArgs {
 pub struct AspectsArgs {
     /// Robot file (.toml or .urdf) or bundled name.
     pub robot: String,
+    /// No progress spinner (there is none either when stderr is not a terminal).
+    #[arg(long)]
+    pub quiet: bool,
     /// `torus` (every joint periodic: the aspects of the literature) or `limits` (the joint-limit box).
     #[arg(long, default_value = "torus")]
     pub domain: Domain,
@@ -467,8 +470,18 @@ fn mode_name(s: &AspectSettings) -> &'static str {
 pub fn aspects_cmd(a: AspectsArgs) -> Result<ExitCode> {
     let robot = load_robot(&a.robot)?;
     let settings = a.map.settings(&robot, a.domain)?;
-    let map =
-        aspects::build_with_collision(&robot, &settings, load_collision(&robot, a.map.scene.as_deref())?)?;
+    let collision = load_collision(&robot, a.map.scene.as_deref())?;
+    // A certified map or a roadmap can take minutes: a spinner with the elapsed time on a
+    // terminal (none with --quiet or into a pipe).
+    let spinner = progress_spinner(
+        &format!("building the {} aspect map of {}", mode_name(&settings), robot.name),
+        a.quiet,
+    );
+    let map = aspects::build_with_collision(&robot, &settings, collision);
+    if let Some(sp) = spinner {
+        sp.finish_and_clear();
+    }
+    let map = map?;
     let comps = map.components();
     let st = map.stats();
     let total_vol: f64 = comps.iter().map(|c| c.volume).sum::<f64>().max(1e-300);

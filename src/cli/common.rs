@@ -214,3 +214,19 @@ pub fn bar_progress(bar: &Option<indicatif::ProgressBar>) -> cuspidal::progress:
         None => Default::default(),
     }
 }
+
+/// A spinner on stderr with `what` and the elapsed time, ticking on its own, or `None` when
+/// `quiet` or when stderr is not a terminal.
+pub fn progress_spinner(what: &str, quiet: bool) -> Option<indicatif::ProgressBar> {
+    use std::io::IsTerminal;
+    if quiet || !std::io::stderr().is_terminal() {
+        return None;
+    }
+    let b = indicatif::ProgressBar::new_spinner();
+    let style = indicatif::ProgressStyle::with_template("{spinner} {msg}  {elapsed_precise}")
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_spinner());
+    b.set_style(style);
+    b.set_message(what.to_string());
+    b.enable_steady_tick(std::time::Duration::from_millis(200));
+    Some(b)
+}
