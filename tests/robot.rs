@@ -356,3 +356,220 @@ fn cli_fk_and_show() {
     assert_eq!(v["relevant_joints"], serde_json::json!([2, 3, 4, 5]));
     assert_eq!(v["dof"], 6);
 }
+
+// ---- Issue 15: reliability at the edges (loaders) ----
+
+fn orth3r_text() -> String {
+    std::fs::read_to_string(format!("{}/robots/orth3r.toml", env!("CARGO_MANIFEST_DIR"))).unwrap()
+}
+
+fn ur10_urdf_text() -> String {
+    std::fs::read_to_string(data_path("ur10.urdf")).unwrap()
+}
+
+fn toml_err(text: &str) -> String {
+    match robot::file::RobotFile::parse(text, "r.toml").and_then(|f| f.build("r.toml")) {
+        Ok(_) => panic!("loaded without error:\n{text}"),
+        Err(e) => e.to_string(),
+    }
+}
+
+fn urdf_err(text: &str) -> String {
+    match robot::urdf::parse_urdf(text, "r.urdf", &robot::urdf::UrdfOptions::default()) {
+        Ok(_) => panic!("loaded without error"),
+        Err(e) => e.to_string(),
+    }
+}
+
+/// 15.10: absurd but finite numbers in a robot TOML are refused at load, naming the field
+/// (they used to pass and panic later in kinematics or scan).
+#[test]
+fn absurd_numbers_in_robot_toml_are_refused_naming_the_field() {
+    let base = orth3r_text();
+    let cases: Vec<(String, &str)> = vec![
+        (base.replacen("q_min = \"-2*pi\"", "q_min = -1e308", 1).replacen("q_max = \"2*pi\"", "q_max = 1e308", 1), "q_min"),
+        (base.replacen("a = 1.0", "a = 1e300", 1), "field `a`"),
+        (base.replacen("d = 0.5", "d = -1e300", 1), "field `d`"),
+        (base.replacen("alpha = \"pi/2\"", "alpha = 1e300", 1), "field `alpha`"),
+        (base.replacen("qd_max = 2.0944", "qd_max = 1e300", 1), "field `qd_max`"),
+        (base.replacen("tau_max = 330.0", "tau_max = 1e300", 1), "field `tau_max`"),
+        (base.replacen("mass = 7.1", "mass = 1e300", 1), "field `mass`"),
+        (base.replacen("com = [0.021, 0.0, 0.027]", "com = [0.021, 1e300, 0.027]", 1), "field `com`"),
+        (base.replacen("viscous = 5.0", "viscous = 1e300", 1), "field `viscous`"),
+        (base.replacen("coulomb_smoothing = 0.02", "coulomb_smoothing = 1e-300", 1), "coulomb_smoothing"),
+        (base.replacen("coulomb_smoothing = 0.02", "coulomb_smoothing = 0.02\ngravity = [0, 0, -1e300]", 1), "gravity"),
+        (base.replacen("coulomb_smoothing = 0.02", "coulomb_smoothing = 0.02\n[tool]\nxyz = [1e300, 0, 0]", 1), "tool.xyz"),
+        (base.replacen("a = 1.0", "a = inf", 1), "not finite"),
+    ];
+    for (text, word) in cases {
+        let e = toml_err(&text);
+        assert!(e.contains(word) && e.contains("r.toml"), "`{e}` lacks `{word}`");
+    }
+    // The reproduction of the issue: `robot show` panicked; now exit 2 with the field named.
+    let dir = temp_dir("absurd_numbers");
+    let p = dir.join("big.toml");
+    std::fs::write(&p, base.replace("q_min = \"-2*pi\"", "q_min = -1e308").replace("q_max = \"2*pi\"", "q_max = 1e308"))
+        .unwrap();
+    let (code, _, stderr) = run_cli(&["robot", "show", p.to_str().unwrap()]);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(stderr.contains("q_min") && !stderr.contains("panicked"), "{stderr}");
+}
+
+/// 15.17: the number expressions refuse trailing text (`90degdeg` was read as 0.027 rad).
+#[test]
+fn number_expressions_refuse_trailing_garbage() {
+    use robot::file::parse_num_expr;
+    assert!((parse_num_expr("90deg").unwrap() - std::f64::consts::FRAC_PI_2).abs() < 1e-15);
+    assert!((parse_num_expr(" -pi / 2 ").unwrap() + std::f64::consts::FRAC_PI_2).abs() < 1e-15);
+    assert_eq!(parse_num_expr("2*pi").unwrap(), 2.0 * std::f64::consts::PI);
+    assert_eq!(parse_num_expr("-1.5e-3").unwrap(), -1.5e-3);
+    for bad in ["90degdeg", "1 2", "pi pi", "inf", "nan", "1e308*10", "1/0", "--", "2*", "deg", "1e", "0x10", "1,5"] {
+        let e = parse_num_expr(bad).unwrap_err();
+        assert!(e.contains(bad), "{bad}: {e}");
+    }
+    let e = toml_err(&orth3r_text().replacen("alpha = \"-pi/2\"", "alpha = \"90degdeg\"", 1));
+    assert!(e.contains("field `alpha`") && e.contains("90degdeg"), "{e}");
+}
+
+/// 15.17: control characters in names are refused at load (they were printed raw).
+#[test]
+fn control_characters_in_names_are_refused() {
+    let base = orth3r_text();
+    let e = toml_err(&base.replacen("name = \"orth3r\"", "name = \"evil\\u001b[2J\"", 1));
+    assert!(e.contains("field `name`") && e.contains("control"), "{e}");
+    let e = toml_err(&base.replacen("name = \"j2\"", "name = \"j\\u0007\"", 1));
+    assert!(e.contains("joints[1].name") && e.contains("control"), "{e}");
+    let e = toml_err(&base.replacen("name = \"j2\"", "name = \"j1\"", 1));
+    assert!(e.contains("used twice"), "{e}");
+    let u = ur10_urdf_text();
+    let e = urdf_err(&u.replacen("<robot name=\"ur10_rotated_frames\">", "<robot name=\"a&#9;b\">", 1));
+    assert!(e.contains("robot name") && e.contains("control"), "{e}");
+    let e = urdf_err(&u.replace("link_2", "link&#10;2"));
+    assert!(e.contains("link name") && e.contains("control"), "{e}");
+    let e = Scene::parse("[[obstacles]]\nname = \"a\\u001bb\"\nshape = \"sphere\"\nradius = 1\n", "s.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("obstacles[0].name") && e.contains("control"), "{e}");
+}
+
+use cuspidal::collision::Scene;
+
+/// 15.10 and 15.15: URDF numbers are finite and in range, malformed ones are "not a number",
+/// duplicate links are named as such.
+#[test]
+fn urdf_numbers_are_checked_and_named() {
+    let u = ur10_urdf_text();
+    let lim = "<limit lower=\"-6.283185307179586\" upper=\"6.283185307179586\" velocity=\"2.0944\" effort=\"330.0\"/>";
+    let dynamics = "<dynamics damping=\"5.0\" friction=\"10.0\"/>";
+    assert!(u.contains(lim) && u.contains(dynamics));
+    let with_limit = |l: &str| u.replacen(lim, l, 1);
+    let with_dyn = |d: &str| u.replacen(dynamics, d, 1);
+    let cases: Vec<(String, Vec<&str>)> = vec![
+        (with_limit("<limit lower=\"NaN\" upper=\"1\" velocity=\"2\" effort=\"3\"/>"), vec!["limit.lower", "not finite"]),
+        (with_limit("<limit lower=\"-inf\" upper=\"inf\" velocity=\"2\" effort=\"3\"/>"), vec!["limit.lower", "not finite"]),
+        (with_limit("<limit lower=\"-1e308\" upper=\"1e308\" velocity=\"2\" effort=\"3\"/>"), vec!["limit.lower", "1000"]),
+        (with_limit("<limit lower=\"abc\" upper=\"1\" velocity=\"2\" effort=\"3\"/>"), vec!["limit.lower", "`abc` is not a number"]),
+        (with_limit("<limit lower=\"-1\" upper=\"1\" velocity=\"nan\" effort=\"3\"/>"), vec!["limit.velocity", "not finite"]),
+        (with_limit("<limit lower=\"-1\" upper=\"1\" velocity=\"inf\" effort=\"3\"/>"), vec!["limit.velocity", "not finite"]),
+        (with_limit("<limit lower=\"-1\" upper=\"1\" velocity=\"1e300\" effort=\"3\"/>"), vec!["limit.velocity"]),
+        (with_limit("<limit lower=\"-1\" upper=\"1\" velocity=\"2\" effort=\"nan\"/>"), vec!["limit.effort", "not finite"]),
+        (with_dyn("<dynamics damping=\"-1\" friction=\"10.0\"/>"), vec!["dynamics.damping", ">= 0"]),
+        (with_dyn("<dynamics damping=\"nan\" friction=\"10.0\"/>"), vec!["dynamics.damping", "not finite"]),
+        (with_dyn("<dynamics damping=\"5\" friction=\"inf\"/>"), vec!["dynamics.friction", "not finite"]),
+        (with_dyn("<dynamics damping=\"five\" friction=\"1\"/>"), vec!["dynamics.damping", "not a number"]),
+        (u.replacen("<mass value=\"7.1\"/>", "<mass value=\"1e300\"/>", 1), vec!["link 'link_1'", "mass"]),
+        (u.replacen("<origin xyz=\"0.0 0.0 0.0\" rpy=\"0.3 -0.7 1.1\"/>", "<origin xyz=\"1e300 0.0 0.0\" rpy=\"0.3 -0.7 1.1\"/>", 1), vec!["shoulder_pan_joint", "origin.xyz"]),
+        (u.replacen("<link name=\"link_2\">", "<link name=\"link_1\"/>\n<link name=\"link_2\">", 1), vec!["duplicate link name 'link_1'"]),
+    ];
+    for (text, words) in cases {
+        let e = urdf_err(&text);
+        for w in &words {
+            assert!(e.contains(w) && e.contains("r.urdf"), "`{e}` lacks `{w}`");
+        }
+        assert!(!e.contains("kinematic loop"), "{e}");
+    }
+}
+
+/// A URDF with `levels` diamond levels: link i has two children (a, b) that both lead to link
+/// i+1 (two parent joints). The old chain search took 2^levels steps.
+fn diamond_urdf(levels: usize) -> String {
+    let inertial = "<inertial><mass value=\"1\"/><inertia ixx=\"0.1\" ixy=\"0\" ixz=\"0\" iyy=\"0.1\" iyz=\"0\" izz=\"0.1\"/></inertial>";
+    let joint = |name: String, p: String, c: String| {
+        format!("<joint name=\"{name}\" type=\"revolute\"><parent link=\"{p}\"/><child link=\"{c}\"/><axis xyz=\"0 0 1\"/><limit lower=\"-1\" upper=\"1\" velocity=\"1\" effort=\"1\"/></joint>\n")
+    };
+    let mut s = String::from("<robot name=\"diamond\">\n<link name=\"l0\"/>\n");
+    for i in 0..levels {
+        for x in ["a", "b"] {
+            s += &format!("<link name=\"l{i}{x}\">{inertial}</link>\n");
+            s += &joint(format!("j{i}{x}"), format!("l{i}"), format!("l{i}{x}"));
+            s += &joint(format!("k{i}{x}"), format!("l{i}{x}"), format!("l{}", i + 1));
+        }
+        s += &format!("<link name=\"l{}\">{inertial}</link>\n", i + 1);
+    }
+    s + "</robot>\n"
+}
+
+/// 15.13: two parent joints and loops are errors found in linear time; deep XML nesting is
+/// refused before parsing (it overflowed the stack); a long chain loads in linear time.
+#[test]
+fn urdf_graph_errors_are_fast_and_named() {
+    let t = std::time::Instant::now();
+    let e = urdf_err(&diamond_urdf(60));
+    assert!(e.contains("has two parent joints"), "{e}");
+    assert!(t.elapsed().as_secs_f64() < 2.0, "diamond took {:?}", t.elapsed());
+
+    let u = ur10_urdf_text();
+    // A loop: the base gets a parent from the last link (no root left, then a cycle).
+    let looped = u.replacen("</robot>", "<joint name=\"back\" type=\"fixed\"><parent link=\"link_3\"/><child link=\"base_link\"/></joint></robot>", 1);
+    let e = urdf_err(&looped);
+    assert!(e.contains("kinematic loop"), "{e}");
+
+    // 20,000 nested elements: refused by the depth scan, in a thread with a small stack.
+    let deep = format!("<robot name=\"x\">{}{}</robot>", "<a>".repeat(20_000), "</a>".repeat(20_000));
+    let t = std::time::Instant::now();
+    let e = std::thread::Builder::new()
+        .stack_size(256 << 10)
+        .spawn(move || urdf_err(&deep))
+        .unwrap()
+        .join()
+        .expect("no stack overflow or panic");
+    assert!(e.contains("nested deeper than"), "{e}");
+    assert!(t.elapsed().as_secs_f64() < 2.0);
+
+    // A chain of 5,000 fixed joints ending in three revolute ones loads quickly (the old
+    // search gave up at 200 joints).
+    let inertial = "<inertial><mass value=\"1\"/><inertia ixx=\"0.1\" ixy=\"0\" ixz=\"0\" iyy=\"0.1\" iyz=\"0\" izz=\"0.1\"/></inertial>";
+    let mut s = String::from("<robot name=\"long\">\n<link name=\"l0\"/>\n");
+    for i in 0..5003 {
+        let kind = if i < 5000 { "fixed" } else { "revolute" };
+        s += &format!("<link name=\"l{}\">{inertial}</link>\n", i + 1);
+        s += &format!("<joint name=\"j{i}\" type=\"{kind}\"><parent link=\"l{i}\"/><child link=\"l{}\"/><origin xyz=\"0 0 0.0001\"/><limit lower=\"-1\" upper=\"1\" velocity=\"1\" effort=\"1\"/></joint>\n", i + 1);
+    }
+    s += "</robot>\n";
+    let t = std::time::Instant::now();
+    let r = robot::urdf::parse_urdf(&s, "long.urdf", &robot::urdf::UrdfOptions::default()).unwrap();
+    assert_eq!(r.dof(), 3);
+    assert!(t.elapsed().as_secs_f64() < 2.0, "long chain took {:?}", t.elapsed());
+}
+
+/// 15.13: the convex hull check is O(n log n): 3,000 points (25 s with the old O(n^3) test)
+/// validate well within 2 s, and coplanar points are still refused.
+#[test]
+fn convex_hull_check_is_fast_and_refuses_flat_sets() {
+    let mut pts = Vec::new();
+    for k in 0..3000 {
+        // Fibonacci sphere of radius 0.1 m.
+        let z = 1.0 - 2.0 * (k as f64 + 0.5) / 3000.0;
+        let r = (1.0 - z * z).sqrt();
+        let phi = k as f64 * 2.399963229728653;
+        pts.push(format!("[{}, {}, {}]", 0.1 * r * phi.cos(), 0.1 * r * phi.sin(), 0.1 * z));
+    }
+    let text = format!("[[obstacles]]\nname = \"blob\"\nshape = \"convex\"\npoints = [{}]\n", pts.join(", "));
+    let t = std::time::Instant::now();
+    let s = Scene::parse(&text, "hull.toml").unwrap();
+    assert_eq!(s.obstacles.len(), 1);
+    assert!(t.elapsed().as_secs_f64() < 2.0, "3000-point hull took {:?}", t.elapsed());
+    let flat = "[[obstacles]]\nshape = \"convex\"\npoints = [[0,0,0],[1,0,0],[0,1,0],[1,1,0],[0.5,0.5,0]]\n";
+    let e = Scene::parse(flat, "flat.toml").unwrap_err().to_string();
+    assert!(e.contains("obstacles[0].points") && e.contains("coplanar"), "{e}");
+}

@@ -18,6 +18,7 @@
 
 use crate::math::Frame;
 use crate::robot::file::Num;
+use crate::robot::limits;
 use crate::robot::shapes::{ShapeKind, ShapeSpec};
 use crate::robot::RobotError;
 use serde::Deserialize;
@@ -70,22 +71,11 @@ struct SceneFile {
     obstacles: Vec<ShapeSpec>,
 }
 
-fn value(file: &str, field: &str, v: &Num) -> Result<f64, RobotError> {
-    let x = match v {
-        Num::Value(x) => *x,
-        Num::Expr(s) => crate::math::parse_expr(s).ok_or_else(|| {
-            RobotError::invalid(file, None, field, format!("cannot read `{s}` as a number"))
-        })?,
-    };
-    if !x.is_finite() {
-        return Err(RobotError::invalid(file, None, field, format!("{x} is not finite")));
-    }
-    Ok(x)
-}
 
 impl Scene {
     /// Parse and validate TOML text; `file` names the source in messages.
     pub fn parse(text: &str, file: &str) -> Result<Scene, RobotError> {
+        limits::check_size(text, file, limits::TOML_MAX_BYTES)?;
         let raw: SceneFile = toml::from_str(text)
             .map_err(|e| RobotError::from(crate::files::FileError::parse(file, e.to_string())))?;
         let mut scene = Scene {
@@ -98,27 +88,14 @@ impl Scene {
             source: file.to_string(),
             ..Scene::default()
         };
+        if let Some(n) = &raw.name {
+            limits::check_name(n).map_err(|r| RobotError::invalid(file, None, "name", r))?;
+        }
         if let Some(m) = &raw.margin {
-            scene.margin = value(file, "margin", m)?;
-            if scene.margin < 0.0 {
-                return Err(RobotError::invalid(
-                    file,
-                    None,
-                    "margin",
-                    format!("must be >= 0 m, got {}", scene.margin),
-                ));
-            }
+            scene.margin = m.eval(file, None, "margin", limits::MARGIN)?;
         }
         if let Some(t) = &raw.tolerance {
-            scene.tolerance = value(file, "tolerance", t)?;
-            if !(scene.tolerance > 0.0) {
-                return Err(RobotError::invalid(
-                    file,
-                    None,
-                    "tolerance",
-                    format!("must be > 0 m, got {}", scene.tolerance),
-                ));
-            }
+            scene.tolerance = t.eval(file, None, "tolerance", limits::TOLERANCE)?;
         }
         for (i, o) in raw.obstacles.iter().enumerate() {
             let at = format!("obstacles[{i}].");
@@ -131,6 +108,7 @@ impl Scene {
                 ));
             }
             let name = o.name.clone().unwrap_or_else(|| format!("obstacle{i}"));
+            limits::check_name(&name).map_err(|r| RobotError::invalid(file, None, &format!("{at}name"), r))?;
             if scene.obstacles.iter().any(|p| p.name == name) {
                 return Err(RobotError::invalid(
                     file,
@@ -148,7 +126,7 @@ impl Scene {
     /// Load a scene file.
     pub fn load(path: &std::path::Path) -> Result<Scene, RobotError> {
         let file = path.display().to_string();
-        let text = crate::files::read_to_string(path)?;
+        let text = limits::read_bounded(path, limits::TOML_MAX_BYTES)?;
         Scene::parse(&text, &file)
     }
 }
@@ -175,6 +153,14 @@ mod tests {
             ("[[obstacles]]\nname = \"a\"\nshape = \"sphere\"\nradius = 1\n[[obstacles]]\nname = \"a\"\nshape = \"sphere\"\nradius = 1\n", "obstacles[1].name"),
             ("[[obstacles]]\nshape = \"convex\"\npoints = [[0,0,0],[1,0,0],[0,1,0],[1,1,0]]\n", "obstacles[0].points"),
             ("[[obstacles]]\nshape = \"sphere\"\nradius = 1\nlink = 2\n", "obstacles[0].link"),
+            // 15.10: absurd values are refused, naming the field.
+            ("[[obstacles]]\nshape = \"sphere\"\nradius = 1e300\n", "obstacles[0].radius"),
+            ("[[obstacles]]\nshape = \"sphere\"\nradius = 1\nxyz = [1e300, 0, 0]\n", "obstacles[0].xyz"),
+            ("[[obstacles]]\nshape = \"sphere\"\nradius = 1\nrpy = [0, nan, 0]\n", "obstacles[0].rpy"),
+            ("[[obstacles]]\nshape = \"box\"\nhalf_extents = [1, inf, 1]\n", "obstacles[0].half_extents"),
+            ("margin = 1e308\n", "margin"),
+            ("tolerance = 1e-300\n", "tolerance"),
+            ("[[obstacles]]\nshape = \"sphere\"\nradius = \"1degdeg\"\n", "obstacles[0].radius"),
         ];
         for (text, field) in cases {
             let e = Scene::parse(text, "t.toml").unwrap_err().to_string();

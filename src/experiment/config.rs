@@ -75,12 +75,13 @@ impl ExperimentConfig {
     /// Read and validate an experiment file.
     pub fn load(path: &std::path::Path) -> Result<ExperimentConfig, ExperimentError> {
         let file = path.display().to_string();
-        let text = crate::files::read_to_string(path)?;
+        let text = crate::robot::limits::read_bounded(path, crate::robot::limits::TOML_MAX_BYTES)?;
         Self::parse(&text, &file)
     }
 
     /// Parse and validate experiment TOML text.
     pub fn parse(text: &str, file: &str) -> Result<ExperimentConfig, ExperimentError> {
+        crate::robot::limits::check_size(text, file, crate::robot::limits::TOML_MAX_BYTES)?;
         let c: ExperimentConfig =
             toml::from_str(text).map_err(|e| crate::files::FileError::parse(file, e.to_string()))?;
         let invalid = |field: String, reason: String| {
@@ -88,6 +89,12 @@ impl ExperimentConfig {
         };
         if !valid_name(&c.name) {
             return Err(invalid("name".into(), format!("`{}`: use letters, digits, _ - . only", c.name)));
+        }
+        crate::robot::limits::check_text(&c.description).map_err(|r| invalid("description".into(), r))?;
+        for (k, v) in &c.vars {
+            if let Some(ch) = k.chars().chain(v.chars()).find(|ch| ch.is_control()) {
+                return Err(invalid(format!("vars.{}", k.escape_debug()), format!("contains the control character {ch:?}")));
+            }
         }
         if c.jobs.is_empty() {
             return Err(invalid("jobs".into(), "no jobs".into()));
@@ -109,6 +116,15 @@ impl ExperimentConfig {
                         RESERVED_JOB_NAMES.join(", ")
                     ),
                 ));
+            }
+            if !(0..=255).contains(&j.expect_exit) {
+                return Err(invalid(
+                    format!("jobs[{k}].expect_exit"),
+                    format!("must be an exit code in 0..=255, got {}", j.expect_exit),
+                ));
+            }
+            if let Some(ch) = j.command.chars().find(|ch| ch.is_control() && !ch.is_whitespace()) {
+                return Err(invalid(format!("jobs[{k}].command"), format!("contains the control character {ch:?}")));
             }
             if !seen.insert(j.name.clone()) {
                 return Err(invalid(format!("jobs[{k}].name"), format!("`{}` is used twice", j.name)));
@@ -228,6 +244,9 @@ mod tests {
             ("name = \"t\"\n[[jobs]]\nname = \"Summary.JSON\"\ncommand = \"fk\"\n", "reserved"),
             ("name = \"t\"\n[[jobs]]\nname = \"a\"\ncommand = \"fk {job:b}\"\n[[jobs]]\nname = \"b\"\ncommand = \"fk\"\n", "does not run before"),
             ("name = \"t\"\n[[jobs]]\nname = \"a\"\ncommand = \"fk {job:zz}\"\n", "no job named"),
+            ("name = \"t\"\n[[jobs]]\nname = \"a\"\ncommand = \"fk\"\nexpect_exit = 300\n", "jobs[0].expect_exit"),
+            ("name = \"t\"\n[[jobs]]\nname = \"a\"\ncommand = \"fk \\u001b[2J\"\n", "jobs[0].command"),
+            ("name = \"t\"\ndescription = \"x\\u0007\"\n[[jobs]]\nname = \"a\"\ncommand = \"fk\"\n", "description"),
         ];
         for (text, word) in cases {
             let e = ExperimentConfig::parse(text, "t.toml").unwrap_err().to_string();

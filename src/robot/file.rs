@@ -5,7 +5,8 @@
 
 use super::error::RobotError;
 use super::model::*;
-use crate::math::{parse_expr, Frame};
+use super::limits::{self, Bounds};
+use crate::math::Frame;
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 use serde::Deserialize;
 
@@ -20,18 +21,119 @@ pub enum Num {
 }
 
 impl Num {
-    fn eval(&self, file: &str, joint: Option<(usize, &str)>, field: &str) -> Result<f64, RobotError> {
+    /// The value, checked to be finite and inside `bounds` (the error names `field`).
+    pub fn eval(
+        &self,
+        file: &str,
+        joint: Option<(usize, &str)>,
+        field: &str,
+        bounds: Bounds,
+    ) -> Result<f64, RobotError> {
+        let v = self.value().map_err(|r| RobotError::invalid(file, joint, field, r))?;
+        bounds.check(v).map_err(|r| RobotError::invalid(file, joint, field, r))
+    }
+
+    /// The value, checked to be finite only; the reason otherwise.
+    pub fn value(&self) -> Result<f64, String> {
         let v = match self {
             Num::Value(v) => *v,
-            Num::Expr(s) => parse_expr(s).ok_or_else(|| {
-                RobotError::invalid(file, joint, field, format!("cannot read `{s}` as a number"))
-            })?,
+            Num::Expr(s) => parse_num_expr(s)?,
         };
         if !v.is_finite() {
-            return Err(RobotError::invalid(file, joint, field, format!("{v} is not finite")));
+            return Err(format!("{v} is not finite"));
         }
         Ok(v)
     }
+}
+
+/// Read a number expression of a robot, scene or family file: an optional sign, then numbers
+/// and `pi` joined by `*` and `/`, then an optional `deg` suffix (the whole value is in degrees):
+/// `"-pi/2"`, `"2*pi"`, `"0.5 * pi"`, `"90deg"`, `"-1.5e-3"`. Anything else is refused with the
+/// reason, in particular trailing text (`"90degdeg"`, `"1 2"`), `inf`, `nan`, and results that
+/// overflow (`"1e308*10"`) or divide by zero.
+pub fn parse_num_expr(s: &str) -> Result<f64, String> {
+    let bad = |why: &str| format!("cannot read `{s}` as a number: {why}");
+    let t = s.trim();
+    let (body, deg) = match t.strip_suffix("deg") {
+        Some(b) => (b.trim_end(), true),
+        None => (t, false),
+    };
+    if body.is_empty() {
+        return Err(bad("no number"));
+    }
+    let mut value = 1.0f64;
+    let mut op = '*';
+    let mut rest = body;
+    let mut first = true;
+    loop {
+        rest = rest.trim_start();
+        // An optional sign on each factor.
+        let mut sign = 1.0;
+        if let Some(r) = rest.strip_prefix('-') {
+            sign = -1.0;
+            rest = r.trim_start();
+        } else if let Some(r) = rest.strip_prefix('+') {
+            rest = r.trim_start();
+        }
+        let (factor, len) = if rest.starts_with("pi") {
+            (std::f64::consts::PI, 2)
+        } else {
+            let b = rest.as_bytes();
+            let mut i = 0;
+            let digits = |i: &mut usize| {
+                let s = *i;
+                while *i < b.len() && b[*i].is_ascii_digit() {
+                    *i += 1;
+                }
+                *i - s
+            };
+            let mut n = digits(&mut i);
+            if i < b.len() && b[i] == b'.' {
+                i += 1;
+                n += digits(&mut i);
+            }
+            if n == 0 {
+                return Err(bad(if first { "expected a number or `pi`" } else { "expected a number or `pi` after an operator" }));
+            }
+            if i < b.len() && (b[i] == b'e' || b[i] == b'E') {
+                let mut j = i + 1;
+                if j < b.len() && (b[j] == b'+' || b[j] == b'-') {
+                    j += 1;
+                }
+                if digits(&mut j) == 0 {
+                    return Err(bad("incomplete exponent"));
+                }
+                i = j;
+            }
+            let x: f64 = rest[..i].parse().map_err(|_| bad("not a number"))?;
+            (x, i)
+        };
+        first = false;
+        let f = sign * factor;
+        match op {
+            '*' => value *= f,
+            _ => {
+                if f == 0.0 {
+                    return Err(bad("division by zero"));
+                }
+                value /= f
+            }
+        }
+        rest = rest[len..].trim_start();
+        match rest.chars().next() {
+            None => break,
+            Some(c @ ('*' | '/')) => {
+                op = c;
+                rest = &rest[1..];
+            }
+            Some(_) => return Err(bad(&format!("unexpected `{rest}`"))),
+        }
+    }
+    let v = if deg { value.to_radians() } else { value };
+    if !v.is_finite() {
+        return Err(bad("the value overflows"));
+    }
+    Ok(v)
 }
 
 /// A constant frame written as translation (m) and roll-pitch-yaw (rad).
@@ -48,7 +150,7 @@ pub struct FrameSpec {
 
 impl FrameSpec {
     pub(crate) fn build(&self, file: &str, field: &str) -> Result<Frame, RobotError> {
-        let three = |v: &Option<Vec<Num>>, sub: &str| -> Result<[f64; 3], RobotError> {
+        let three = |v: &Option<Vec<Num>>, sub: &str, bounds: Bounds| -> Result<[f64; 3], RobotError> {
             let name = format!("{field}.{sub}");
             match v {
                 None => Ok([0.0; 3]),
@@ -63,13 +165,16 @@ impl FrameSpec {
                     }
                     let mut out = [0.0; 3];
                     for (o, n) in out.iter_mut().zip(list) {
-                        *o = n.eval(file, None, &name)?;
+                        *o = n.eval(file, None, &name, bounds)?;
                     }
                     Ok(out)
                 }
             }
         };
-        Ok(Frame::from_xyz_rpy(three(&self.xyz, "xyz")?, three(&self.rpy, "rpy")?))
+        Ok(Frame::from_xyz_rpy(
+            three(&self.xyz, "xyz", limits::LENGTH)?,
+            three(&self.rpy, "rpy", limits::ANGLE)?,
+        ))
     }
 }
 
@@ -168,6 +273,7 @@ pub fn check_inertia(i: &Matrix3<f64>) -> Result<(), String> {
 impl RobotFile {
     /// Parse TOML text; `file` names the source in messages.
     pub fn parse(text: &str, file: &str) -> Result<RobotFile, RobotError> {
+        limits::check_size(text, file, limits::TOML_MAX_BYTES)?;
         toml::from_str(text)
             .map_err(|e| RobotError::from(crate::files::FileError::parse(file, e.to_string())))
     }
@@ -175,6 +281,10 @@ impl RobotFile {
     /// Validate and convert to the canonical model.
     pub fn build(&self, file: &str) -> Result<Robot, RobotError> {
         let n = self.joints.len();
+        limits::check_name(&self.name).map_err(|r| RobotError::invalid(file, None, "name", r))?;
+        if let Some(d) = &self.description {
+            limits::check_text(d).map_err(|r| RobotError::invalid(file, None, "description", r))?;
+        }
         if n != self.task.dof() {
             return Err(RobotError::invalid(
                 file,
@@ -186,16 +296,7 @@ impl RobotFile {
         }
         let char_length = match (&self.char_length, self.task) {
             (Some(l), _) => {
-                let v = l.eval(file, None, "char_length")?;
-                if v <= 0.0 {
-                    return Err(RobotError::invalid(
-                        file,
-                        None,
-                        "char_length",
-                        format!("must be > 0, got {v}"),
-                    ));
-                }
-                v
+                l.eval(file, None, "char_length", limits::SIZE)?
             }
             (None, Task::Pose) => {
                 return Err(RobotError::invalid(
@@ -219,25 +320,16 @@ impl RobotFile {
                     ));
                 }
                 Vector3::new(
-                    g[0].eval(file, None, "gravity")?,
-                    g[1].eval(file, None, "gravity")?,
-                    g[2].eval(file, None, "gravity")?,
+                    g[0].eval(file, None, "gravity", limits::GRAVITY)?,
+                    g[1].eval(file, None, "gravity", limits::GRAVITY)?,
+                    g[2].eval(file, None, "gravity", limits::GRAVITY)?,
                 )
             }
         };
         let smoothing = match &self.coulomb_smoothing {
             None => 0.02,
             Some(v) => {
-                let s = v.eval(file, None, "coulomb_smoothing")?;
-                if s <= 0.0 {
-                    return Err(RobotError::invalid(
-                        file,
-                        None,
-                        "coulomb_smoothing",
-                        format!("must be > 0, got {s}"),
-                    ));
-                }
-                s
+                v.eval(file, None, "coulomb_smoothing", limits::SMOOTHING)?
             }
         };
         let base = self.base.clone().unwrap_or_default().build(file, "base")?;
@@ -248,11 +340,15 @@ impl RobotFile {
         for (i, js) in self.joints.iter().enumerate() {
             let name = js.name.clone().unwrap_or_else(|| format!("j{}", i + 1));
             let loc = Some((i, name.as_str()));
-            let a = js.a.eval(file, loc, "a")?;
-            let alpha = js.alpha.eval(file, loc, "alpha")?;
-            let d = js.d.eval(file, loc, "d")?;
+            limits::check_name(&name).map_err(|r| RobotError::invalid(file, None, &format!("joints[{i}].name"), r))?;
+            if joints.iter().any(|j: &Joint| j.name == name) {
+                return Err(RobotError::invalid(file, loc, "name", format!("joint name '{name}' is used twice")));
+            }
+            let a = js.a.eval(file, loc, "a", limits::LENGTH)?;
+            let alpha = js.alpha.eval(file, loc, "alpha", limits::ANGLE)?;
+            let d = js.d.eval(file, loc, "d", limits::LENGTH)?;
             let offset = match &js.offset {
-                Some(o) => o.eval(file, loc, "offset")?,
+                Some(o) => o.eval(file, loc, "offset", limits::ANGLE)?,
                 None => 0.0,
             };
             let sign = js.sign.unwrap_or(1.0);
@@ -271,8 +367,8 @@ impl RobotFile {
                     ))
                 }
                 (false, Some(lo), Some(hi)) => {
-                    let lo = lo.eval(file, loc, "q_min")?;
-                    let hi = hi.eval(file, loc, "q_max")?;
+                    let lo = lo.eval(file, loc, "q_min", limits::ANGLE)?;
+                    let hi = hi.eval(file, loc, "q_max", limits::ANGLE)?;
                     if lo >= hi {
                         return Err(RobotError::invalid(
                             file,
@@ -290,26 +386,16 @@ impl RobotFile {
                     return Err(RobotError::invalid(file, loc, "q_max", "missing (or set continuous = true)"))
                 }
             };
-            let positive = |v: &Num, field: &str| -> Result<f64, RobotError> {
-                let x = v.eval(file, loc, field)?;
-                if x <= 0.0 {
-                    return Err(RobotError::invalid(file, loc, field, format!("must be > 0, got {x}")));
-                }
-                Ok(x)
-            };
             let limits = JointLimits {
                 q_min,
                 q_max,
                 continuous,
-                qd_max: positive(&js.qd_max, "qd_max")?,
-                qdd_max: positive(&js.qdd_max, "qdd_max")?,
-                jerk_max: positive(&js.jerk_max, "jerk_max")?,
-                tau_max: positive(&js.tau_max, "tau_max")?,
+                qd_max: js.qd_max.eval(file, loc, "qd_max", limits::VELOCITY)?,
+                qdd_max: js.qdd_max.eval(file, loc, "qdd_max", limits::ACCELERATION)?,
+                jerk_max: js.jerk_max.eval(file, loc, "jerk_max", limits::JERK)?,
+                tau_max: js.tau_max.eval(file, loc, "tau_max", limits::TORQUE)?,
             };
-            let mass = js.mass.eval(file, loc, "mass")?;
-            if mass <= 0.0 {
-                return Err(RobotError::invalid(file, loc, "mass", format!("must be > 0 kg, got {mass}")));
-            }
+            let mass = js.mass.eval(file, loc, "mass", limits::MASS)?;
             if js.com.len() != 3 {
                 return Err(RobotError::invalid(
                     file,
@@ -320,7 +406,7 @@ impl RobotFile {
             }
             let mut com = Vector3::zeros();
             for k in 0..3 {
-                com[k] = js.com[k].eval(file, loc, "com")?;
+                com[k] = js.com[k].eval(file, loc, "com", limits::LENGTH)?;
             }
             if js.inertia.len() != 6 {
                 return Err(RobotError::invalid(
@@ -332,25 +418,14 @@ impl RobotFile {
             }
             let mut iv = [0.0; 6];
             for k in 0..6 {
-                iv[k] = js.inertia[k].eval(file, loc, "inertia")?;
+                iv[k] = js.inertia[k].eval(file, loc, "inertia", limits::INERTIA)?;
             }
             let inertia = Matrix3::new(iv[0], iv[1], iv[2], iv[1], iv[3], iv[4], iv[2], iv[4], iv[5]);
             check_inertia(&inertia).map_err(|r| RobotError::invalid(file, loc, "inertia", r))?;
             let nonneg = |v: &Option<Num>, field: &str| -> Result<f64, RobotError> {
                 match v {
                     None => Ok(0.0),
-                    Some(v) => {
-                        let x = v.eval(file, loc, field)?;
-                        if x < 0.0 {
-                            return Err(RobotError::invalid(
-                                file,
-                                loc,
-                                field,
-                                format!("must be >= 0, got {x}"),
-                            ));
-                        }
-                        Ok(x)
-                    }
+                    Some(v) => v.eval(file, loc, field, limits::FRICTION),
                 }
             };
             let friction = Friction {
@@ -419,6 +494,6 @@ pub fn dh_link(r: &DhRow) -> Frame {
 /// Load a robot TOML file from disk.
 pub fn load_toml(path: &std::path::Path) -> Result<Robot, RobotError> {
     let file = path.display().to_string();
-    let text = crate::files::read_to_string(path)?;
+    let text = limits::read_bounded(path, limits::TOML_MAX_BYTES)?;
     RobotFile::parse(&text, &file)?.build(&file)
 }

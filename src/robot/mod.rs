@@ -3,6 +3,7 @@
 
 pub mod error;
 pub mod file;
+pub mod limits;
 pub mod model;
 pub mod shapes;
 pub mod urdf;

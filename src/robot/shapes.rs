@@ -30,8 +30,9 @@
 
 use super::error::RobotError;
 use super::file::{FrameSpec, Num};
+use super::limits::{self, Bounds};
 use crate::math::Frame;
-use nalgebra::Vector3;
+use nalgebra::{Point3, Vector3};
 use serde::Deserialize;
 
 /// A convex collision shape in its own frame (m).
@@ -140,32 +141,68 @@ fn bad(file: &str, at: &str, field: &str, reason: impl Into<String>) -> RobotErr
     RobotError::invalid(file, None, &format!("{at}{field}"), reason)
 }
 
-fn num(file: &str, at: &str, field: &str, v: &Num) -> Result<f64, RobotError> {
-    let x = match v {
-        Num::Value(x) => *x,
-        Num::Expr(s) => crate::math::parse_expr(s)
-            .ok_or_else(|| bad(file, at, field, format!("cannot read `{s}` as a number")))?,
-    };
-    if !x.is_finite() {
-        return Err(bad(file, at, field, format!("{x} is not finite")));
-    }
-    Ok(x)
+fn num(file: &str, at: &str, field: &str, v: &Num, bounds: Bounds) -> Result<f64, RobotError> {
+    let x = v.value().map_err(|r| bad(file, at, field, r))?;
+    bounds.check(x).map_err(|r| bad(file, at, field, r))
 }
 
+/// A body size ([`limits::SIZE`]).
 fn positive(file: &str, at: &str, field: &str, v: &Option<Num>) -> Result<f64, RobotError> {
     let v = v.as_ref().ok_or_else(|| bad(file, at, field, "missing"))?;
-    let x = num(file, at, field, v)?;
-    if x <= 0.0 {
-        return Err(bad(file, at, field, format!("must be > 0, got {x}")));
-    }
-    Ok(x)
+    num(file, at, field, v, limits::SIZE)
 }
 
-fn vec3(file: &str, at: &str, field: &str, v: &[Num]) -> Result<Vector3<f64>, RobotError> {
+/// Three coordinates, each within `bounds`.
+fn vec3(file: &str, at: &str, field: &str, v: &[Num], bounds: Bounds) -> Result<Vector3<f64>, RobotError> {
     if v.len() != 3 {
         return Err(bad(file, at, field, format!("expected 3 values, got {}", v.len())));
     }
-    Ok(Vector3::new(num(file, at, field, &v[0])?, num(file, at, field, &v[1])?, num(file, at, field, &v[2])?))
+    Ok(Vector3::new(
+        num(file, at, field, &v[0], bounds)?,
+        num(file, at, field, &v[1], bounds)?,
+        num(file, at, field, &v[2], bounds)?,
+    ))
+}
+
+/// Why `points` do not span a convex body, or `Ok(())`: O(n) extreme-point test of the volume,
+/// then parry's O(n log n) hull (the one the collision model builds) must succeed.
+pub fn check_hull(points: &[Vector3<f64>]) -> Result<(), String> {
+    if points.len() < 4 {
+        return Err(format!("a convex hull needs at least 4 points, got {}", points.len()));
+    }
+    if points.len() > limits::HULL_MAX_POINTS {
+        return Err(format!(
+            "{} points is more than the {} a convex hull may have",
+            points.len(),
+            limits::HULL_MAX_POINTS
+        ));
+    }
+    let coplanar = || "the points are coplanar: the hull has no volume".to_string();
+    let farthest = |f: &dyn Fn(&Vector3<f64>) -> f64| -> (usize, f64) {
+        points.iter().map(f).enumerate().fold((0, -1.0), |b, (i, d)| if d > b.1 { (i, d) } else { b })
+    };
+    let p0 = points[0];
+    let (i1, d1) = farthest(&|p| (p - p0).norm());
+    if !(d1 > 0.0) {
+        return Err(coplanar());
+    }
+    let p1 = points[i1];
+    let u = (p1 - p0) / d1;
+    let (i2, d2) = farthest(&|p| (p - p0 - u * (p - p0).dot(&u)).norm());
+    if !(d2 > 1e-9 * d1) {
+        return Err(coplanar());
+    }
+    let nrm = (p1 - p0).cross(&(points[i2] - p0)).normalize();
+    let (_, d3) = farthest(&|p| (p - p0).dot(&nrm).abs());
+    // The extreme tetrahedron's volume d1 d2 d3 / 6 is within a constant factor of the hull's.
+    if !(d3 > 1e-9 * d1) || !(d1 * d2 * d3 > 1e-12 * d1.powi(3)) {
+        return Err(coplanar());
+    }
+    let pts: Vec<Point3<f64>> = points.iter().map(|p| Point3::from(*p)).collect();
+    if parry3d_f64::shape::ConvexPolyhedron::from_convex_hull(&pts).is_none() {
+        return Err("the convex hull of the points cannot be built (nearly degenerate points)".into());
+    }
+    Ok(())
 }
 
 impl ShapeSpec {
@@ -213,7 +250,11 @@ impl ShapeSpec {
                         }
                     }
                     (None, Some(a), Some(b)) => {
-                        ShapeKind::Capsule { a: vec3(file, at, "a", a)?, b: vec3(file, at, "b", b)?, radius }
+                        ShapeKind::Capsule {
+                        a: vec3(file, at, "a", a, limits::LENGTH)?,
+                        b: vec3(file, at, "b", b, limits::LENGTH)?,
+                        radius,
+                    }
                     }
                     _ => {
                         return Err(bad(
@@ -226,16 +267,8 @@ impl ShapeSpec {
                 }
             }
             "box" => {
-                let h = vec3(file, at, "half_extents", self.half_extents.as_deref().unwrap_or(&[]))?;
-                if h.iter().any(|&x| x <= 0.0) {
-                    return Err(bad(
-                        file,
-                        at,
-                        "half_extents",
-                        format!("must all be > 0, got {:?}", h.as_slice()),
-                    ));
-                }
-                ShapeKind::Box { half_extents: h }
+                let h = self.half_extents.as_deref().ok_or_else(|| bad(file, at, "half_extents", "missing"))?;
+                ShapeKind::Box { half_extents: vec3(file, at, "half_extents", h, limits::SIZE)? }
             }
             "cylinder" => ShapeKind::Cylinder {
                 radius: positive(file, at, "radius", &self.radius)?,
@@ -243,32 +276,19 @@ impl ShapeSpec {
             },
             _ => {
                 let pts = self.points.as_ref().ok_or_else(|| bad(file, at, "points", "missing"))?;
-                let points: Vec<Vector3<f64>> =
-                    pts.iter().map(|p| vec3(file, at, "points", p)).collect::<Result<_, _>>()?;
-                if points.len() < 4 {
+                if pts.len() > limits::HULL_MAX_POINTS {
                     return Err(bad(
                         file,
                         at,
                         "points",
-                        format!("a convex hull needs at least 4 points, got {}", points.len()),
+                        format!("{} points is more than the {} allowed", pts.len(), limits::HULL_MAX_POINTS),
                     ));
                 }
-                let c = points.iter().fold(Vector3::zeros(), |s, p| s + p) / points.len() as f64;
-                let spread = points.iter().map(|p| (p - c).norm()).fold(0.0, f64::max);
-                // Not coplanar: some point off the plane of the first three non-collinear ones.
-                let mut volume: f64 = 0.0;
-                for i in 1..points.len() {
-                    for j in i + 1..points.len() {
-                        for k in j + 1..points.len() {
-                            let v = (points[i] - points[0])
-                                .dot(&(points[j] - points[0]).cross(&(points[k] - points[0])));
-                            volume = volume.max(v.abs());
-                        }
-                    }
-                }
-                if volume <= 1e-12 * spread.powi(3).max(1e-300) {
-                    return Err(bad(file, at, "points", "the points are coplanar: the hull has no volume"));
-                }
+                let points: Vec<Vector3<f64>> = pts
+                    .iter()
+                    .map(|p| vec3(file, at, "points", p, limits::LENGTH))
+                    .collect::<Result<_, _>>()?;
+                check_hull(&points).map_err(|r| bad(file, at, "points", r))?;
                 ShapeKind::ConvexHull { points }
             }
         };
@@ -299,11 +319,7 @@ impl CollisionSection {
         let n = link_frames.len();
         let mut spec = CollisionSpec::default();
         if let Some(r) = &self.radius {
-            let r = num(file, "collision.", "radius", r)?;
-            if r <= 0.0 {
-                return Err(bad(file, "collision.", "radius", format!("must be > 0 m, got {r}")));
-            }
-            spec.capsule_radius = r;
+            spec.capsule_radius = num(file, "collision.", "radius", r, limits::SIZE)?;
         }
         spec.self_collision = self.self_collision.unwrap_or(true);
         for (i, p) in self.allowed_pairs.iter().flatten().enumerate() {

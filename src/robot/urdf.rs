@@ -12,6 +12,7 @@
 
 use super::error::RobotError;
 use super::file::check_inertia;
+use super::limits::{self, Bounds};
 use super::model::*;
 use super::shapes::{CollisionSpec, LinkShape, ShapeKind};
 use crate::math::Frame;
@@ -48,15 +49,29 @@ struct UJoint {
     child: String,
     origin: Frame,
     axis: Vector3<f64>,
-    limit: Option<(Option<f64>, Option<f64>, Option<f64>, Option<f64>)>,
-    damping: f64,
-    friction: f64,
+    /// `<limit>` attributes as written: lower, upper, velocity, effort.
+    limit: Option<[Option<String>; 4]>,
+    /// `<dynamics>` attributes as written: damping, friction.
+    dynamics: [Option<String>; 2],
 }
 
 struct ULink {
     inertial: Option<(Frame, f64, [f64; 6])>,
     /// `<collision>` shapes in the link frame (meshes are skipped).
     collision: Vec<(Frame, ShapeKind)>,
+}
+
+/// An invalid value at `what` (e.g. `joint 'j2'`), field `field`.
+fn at_err(file: &str, what: &str, field: &str, reason: impl Into<String>) -> RobotError {
+    RobotError::File(crate::files::FileError::invalid_at(file, format!("{what}: "), field, reason))
+}
+
+/// Read one number attribute: `Ok(None)` when absent, an error saying "not a number" when it
+/// does not parse, and the range error of `bounds` when it is out of range.
+fn number(s: Option<&str>, bounds: Bounds) -> Result<Option<f64>, String> {
+    let Some(s) = s else { return Ok(None) };
+    let x: f64 = s.trim().parse().map_err(|_| format!("`{s}` is not a number"))?;
+    bounds.check(x).map(Some)
 }
 
 /// The supported `<collision>` geometries of a link: box, sphere, cylinder (about z) and
@@ -76,16 +91,7 @@ fn collision_of(l: roxmltree::Node, lname: &str, file: &str) -> Result<Vec<(Fram
                     format!("{what}: <{}> has no `{key}`", e.tag_name().name()),
                 ))
             })?;
-            let v = parse_floats(s, file, &format!("{what} {key}"), n)?;
-            if v.iter().any(|&x| !(x > 0.0)) {
-                return Err(RobotError::invalid(
-                    file,
-                    None,
-                    &format!("{what}.{key}"),
-                    format!("must be > 0, got `{s}`"),
-                ));
-            }
-            Ok(v)
+            parse_floats(s, file, &what, key, n, limits::SIZE)
         };
         let shape = match e.tag_name().name() {
             "box" => {
@@ -112,15 +118,23 @@ fn collision_of(l: roxmltree::Node, lname: &str, file: &str) -> Result<Vec<(Fram
     Ok(out)
 }
 
-fn parse_floats(s: &str, file: &str, what: &str, n: usize) -> Result<Vec<f64>, RobotError> {
-    let v: Result<Vec<f64>, _> = s.split_whitespace().map(str::parse::<f64>).collect();
-    match v {
-        Ok(v) if v.len() == n && v.iter().all(|x| x.is_finite()) => Ok(v),
-        _ => Err(RobotError::from(crate::files::FileError::parse(
-            file,
-            format!("{what}: expected {n} finite numbers, got `{s}`"),
-        ))),
+/// `n` white-space separated numbers of attribute `key` at `what`, each within `bounds`.
+fn parse_floats(
+    s: &str,
+    file: &str,
+    what: &str,
+    key: &str,
+    n: usize,
+    bounds: Bounds,
+) -> Result<Vec<f64>, RobotError> {
+    let words: Vec<&str> = s.split_whitespace().collect();
+    if words.len() != n {
+        return Err(at_err(file, what, key, format!("expected {n} numbers, got `{s}`")));
     }
+    words
+        .iter()
+        .map(|w| number(Some(w), bounds).map(|x| x.unwrap_or_default()).map_err(|r| at_err(file, what, key, r)))
+        .collect()
 }
 
 fn origin_of(node: roxmltree::Node, file: &str, what: &str) -> Result<Frame, RobotError> {
@@ -128,11 +142,11 @@ fn origin_of(node: roxmltree::Node, file: &str, what: &str) -> Result<Frame, Rob
         None => Ok(Frame::identity()),
         Some(o) => {
             let xyz = match o.attribute("xyz") {
-                Some(s) => parse_floats(s, file, &format!("{what} origin xyz"), 3)?,
+                Some(s) => parse_floats(s, file, what, "origin.xyz", 3, limits::LENGTH)?,
                 None => vec![0.0; 3],
             };
             let rpy = match o.attribute("rpy") {
-                Some(s) => parse_floats(s, file, &format!("{what} origin rpy"), 3)?,
+                Some(s) => parse_floats(s, file, what, "origin.rpy", 3, limits::ANGLE)?,
                 None => vec![0.0; 3],
             };
             Ok(Frame::from_xyz_rpy([xyz[0], xyz[1], xyz[2]], [rpy[0], rpy[1], rpy[2]]))
@@ -150,18 +164,101 @@ fn z_to(a: &Vector3<f64>) -> Matrix3<f64> {
     }
 }
 
+/// `Err((depth, line))` when elements of `text` nest deeper than `max`. A linear scan of the
+/// tags that skips comments, CDATA, processing instructions and quoted attribute values, so the
+/// XML parser never meets a document deep enough to exhaust the stack.
+fn check_depth(text: &str, max: usize) -> Result<(), (usize, usize)> {
+    let b = text.as_bytes();
+    let mut i = 0;
+    let mut depth = 0usize;
+    let skip_to = |i: usize, pat: &str| text[i..].find(pat).map(|k| i + k + pat.len());
+    while let Some(k) = text[i..].find('<') {
+        i += k;
+        let rest = &text[i..];
+        let next = if rest.starts_with("<!--") {
+            skip_to(i + 4, "-->")
+        } else if rest.starts_with("<![CDATA[") {
+            skip_to(i + 9, "]]>")
+        } else if rest.starts_with("<?") {
+            skip_to(i + 2, "?>")
+        } else if rest.starts_with("<!") {
+            skip_to(i + 2, ">")
+        } else if rest.starts_with("</") {
+            depth = depth.saturating_sub(1);
+            skip_to(i + 2, ">")
+        } else {
+            let mut j = i + 1;
+            let mut quote = 0u8;
+            while j < b.len() {
+                let c = b[j];
+                if quote != 0 {
+                    if c == quote {
+                        quote = 0;
+                    }
+                } else if c == b'"' || c == b'\'' {
+                    quote = c;
+                } else if c == b'>' {
+                    break;
+                }
+                j += 1;
+            }
+            if j >= b.len() {
+                return Ok(()); // unterminated tag: the parser reports it
+            }
+            if b[j - 1] != b'/' {
+                depth += 1;
+                if depth > max {
+                    let line = 1 + text[..i].bytes().filter(|&c| c == b'\n').count();
+                    return Err((depth, line));
+                }
+            }
+            Some(j + 1)
+        };
+        match next {
+            Some(n) => i = n,
+            None => return Ok(()),
+        }
+    }
+    Ok(())
+}
+
 /// Parse URDF text; `file` names the source in messages.
+///
+/// The document must be at most [`limits::URDF_MAX_BYTES`] long, nest at most
+/// [`limits::XML_MAX_DEPTH`] elements deep and hold at most [`limits::XML_MAX_NODES`] nodes.
+/// Every link and joint name is unique and printable; every link has at most one parent joint
+/// and the joints form a tree (no loops); every number is finite and in the range of
+/// [`super::limits`], and a malformed number is reported as "not a number", naming the joint or
+/// link and the attribute. The chain is found in time linear in the number of joints.
 pub fn parse_urdf(text: &str, file: &str, opts: &UrdfOptions) -> Result<Robot, RobotError> {
     let perr = |m: String| RobotError::from(crate::files::FileError::parse(file, m));
-    let doc = roxmltree::Document::parse(text).map_err(|e| perr(format!("not valid XML: {e}")))?;
+    let opt = |field: &str, x: f64, b: Bounds| {
+        b.check(x).map_err(|r| RobotError::invalid(file, None, &format!("options.{field}"), r))
+    };
+    opt("qdd_max", opts.qdd_max, limits::ACCELERATION)?;
+    opt("jerk_max", opts.jerk_max, limits::JERK)?;
+    opt("char_length", opts.char_length, limits::SIZE)?;
+    opt("coulomb_smoothing", opts.coulomb_smoothing, limits::SMOOTHING)?;
+    limits::check_size(text, file, limits::URDF_MAX_BYTES)?;
+    check_depth(text, limits::XML_MAX_DEPTH).map_err(|(_, line)| {
+        perr(format!("elements nested deeper than {} levels (line {line})", limits::XML_MAX_DEPTH))
+    })?;
+    let xml_opts = roxmltree::ParsingOptions { allow_dtd: false, nodes_limit: limits::XML_MAX_NODES };
+    let doc = roxmltree::Document::parse_with_options(text, xml_opts)
+        .map_err(|e| perr(format!("not valid XML: {e}")))?;
     let root = doc.root_element();
     if !root.has_tag_name("robot") {
         return Err(perr(format!("root element is <{}>, expected <robot>", root.tag_name().name())));
     }
     let name = root.attribute("name").unwrap_or("urdf_robot").to_string();
+    limits::check_name(&name).map_err(|r| RobotError::invalid(file, None, "robot name", r))?;
     let mut links: HashMap<String, ULink> = HashMap::new();
     for l in root.children().filter(|c| c.has_tag_name("link")) {
         let lname = l.attribute("name").ok_or_else(|| perr("a <link> has no name".into()))?;
+        limits::check_name(lname).map_err(|r| RobotError::invalid(file, None, "link name", r))?;
+        if links.contains_key(lname) {
+            return Err(perr(format!("duplicate link name '{lname}'")));
+        }
         let inertial = match l.children().find(|c| c.has_tag_name("inertial")) {
             None => None,
             Some(inn) => {
@@ -172,7 +269,7 @@ pub fn parse_urdf(text: &str, file: &str, opts: &UrdfOptions) -> Result<Robot, R
                     .find(|c| c.has_tag_name("mass"))
                     .and_then(|m| m.attribute("value"))
                     .ok_or_else(|| perr(format!("{what}: no <mass value=...>")))?;
-                let mass = parse_floats(mass, file, &format!("{what} mass"), 1)?[0];
+                let mass = parse_floats(mass, file, &what, "mass", 1, limits::MASS)?[0];
                 let it = inn
                     .children()
                     .find(|c| c.has_tag_name("inertia"))
@@ -181,7 +278,7 @@ pub fn parse_urdf(text: &str, file: &str, opts: &UrdfOptions) -> Result<Robot, R
                 for (k, key) in ["ixx", "ixy", "ixz", "iyy", "iyz", "izz"].iter().enumerate() {
                     let s =
                         it.attribute(*key).ok_or_else(|| perr(format!("{what}: <inertia> has no {key}")))?;
-                    v[k] = parse_floats(s, file, &format!("{what} {key}"), 1)?[0];
+                    v[k] = parse_floats(s, file, &what, &format!("inertia.{key}"), 1, limits::INERTIA)?[0];
                 }
                 Some((origin, mass, v))
             }
@@ -190,8 +287,14 @@ pub fn parse_urdf(text: &str, file: &str, opts: &UrdfOptions) -> Result<Robot, R
         links.insert(lname.to_string(), ULink { inertial, collision });
     }
     let mut joints: Vec<UJoint> = Vec::new();
+    let mut joint_names: HashMap<String, usize> = HashMap::new();
     for j in root.children().filter(|c| c.has_tag_name("joint")) {
         let jname = j.attribute("name").ok_or_else(|| perr("a <joint> has no name".into()))?.to_string();
+        limits::check_name(&jname).map_err(|r| RobotError::invalid(file, None, "joint name", r))?;
+        if joint_names.insert(jname.clone(), joints.len()).is_some() {
+            return Err(perr(format!("duplicate joint name '{jname}'")));
+        }
+        let what = format!("joint '{jname}'");
         let kind =
             j.attribute("type").ok_or_else(|| perr(format!("joint '{jname}' has no type")))?.to_string();
         let get = |tag: &str| -> Result<String, RobotError> {
@@ -203,24 +306,25 @@ pub fn parse_urdf(text: &str, file: &str, opts: &UrdfOptions) -> Result<Robot, R
         };
         let parent = get("parent")?;
         let child = get("child")?;
-        let origin = origin_of(j, file, &format!("joint '{jname}'"))?;
+        let origin = origin_of(j, file, &what)?;
         let axis = match j.children().find(|c| c.has_tag_name("axis")).and_then(|a| a.attribute("xyz")) {
             Some(s) => {
-                let v = parse_floats(s, file, &format!("joint '{jname}' axis"), 3)?;
+                let v = parse_floats(s, file, &what, "axis", 3, limits::LENGTH)?;
                 Vector3::new(v[0], v[1], v[2])
             }
             None => Vector3::x(), // URDF default axis
         };
         let limit = j.children().find(|c| c.has_tag_name("limit")).map(|l| {
-            let f = |k: &str| l.attribute(k).and_then(|s| s.trim().parse::<f64>().ok());
-            (f("lower"), f("upper"), f("velocity"), f("effort"))
+            ["lower", "upper", "velocity", "effort"].map(|k| l.attribute(k).map(str::to_string))
         });
         let dyn_ = j.children().find(|c| c.has_tag_name("dynamics"));
-        let damping = dyn_.and_then(|d| d.attribute("damping")).and_then(|s| s.parse().ok()).unwrap_or(0.0);
-        let friction = dyn_.and_then(|d| d.attribute("friction")).and_then(|s| s.parse().ok()).unwrap_or(0.0);
-        joints.push(UJoint { name: jname, kind, parent, child, origin, axis, limit, damping, friction });
+        let dynamics = ["damping", "friction"].map(|k| dyn_.and_then(|d| d.attribute(k)).map(str::to_string));
+        joints.push(UJoint { name: jname, kind, parent, child, origin, axis, limit, dynamics });
     }
-    for j in &joints {
+    // The tree: each link has at most one parent joint.
+    let mut parent_of: HashMap<&str, usize> = HashMap::new();
+    let mut children_of: HashMap<&str, Vec<usize>> = HashMap::new();
+    for (k, j) in joints.iter().enumerate() {
         for l in [&j.parent, &j.child] {
             if !links.contains_key(l) {
                 return Err(perr(format!("joint '{}' names link '{l}', which does not exist", j.name)));
@@ -232,57 +336,93 @@ pub fn parse_urdf(text: &str, file: &str, opts: &UrdfOptions) -> Result<Robot, R
                 j.name, j.kind
             )));
         }
+        if j.parent == j.child {
+            return Err(perr(format!("joint '{}' connects link '{}' to itself (a kinematic loop)", j.name, j.child)));
+        }
+        if let Some(&other) = parent_of.get(j.child.as_str()) {
+            return Err(perr(format!(
+                "link '{}' has two parent joints, '{}' and '{}' (a kinematic loop or a duplicated joint)",
+                j.child, joints[other].name, j.name
+            )));
+        }
+        parent_of.insert(j.child.as_str(), k);
+        children_of.entry(j.parent.as_str()).or_default().push(k);
+    }
+    for kids in children_of.values_mut() {
+        kids.sort_by(|&a, &b| joints[a].name.cmp(&joints[b].name));
+    }
+    // Loops: with one parent per link, walking up the parents from any link either reaches a
+    // root or comes back. Each link is visited once (state 1: on the current walk, 2: done).
+    let mut state: HashMap<&str, u8> = HashMap::new();
+    let mut names: Vec<&str> = links.keys().map(String::as_str).collect();
+    names.sort_unstable();
+    for &start in &names {
+        let mut walk = Vec::new();
+        let mut cur = start;
+        loop {
+            match state.get(cur) {
+                Some(2) => break,
+                Some(_) => return Err(perr(format!("kinematic loop through link '{cur}'"))),
+                None => {}
+            }
+            state.insert(cur, 1);
+            walk.push(cur);
+            match parent_of.get(cur) {
+                Some(&j) => cur = joints[j].parent.as_str(),
+                None => break,
+            }
+        }
+        for l in walk {
+            state.insert(l, 2);
+        }
     }
     // Root: the link that is nobody's child.
-    let children: std::collections::HashSet<&str> = joints.iter().map(|j| j.child.as_str()).collect();
-    let roots: Vec<&String> = links.keys().filter(|l| !children.contains(l.as_str())).collect();
+    let roots: Vec<&str> = names.iter().copied().filter(|l| !parent_of.contains_key(l)).collect();
     if roots.len() != 1 {
-        return Err(perr(format!("expected one root link, found {}", roots.len())));
+        let shown: Vec<&str> = roots.iter().take(5).copied().collect();
+        return Err(perr(format!("expected one root link, found {} ({})", roots.len(), shown.join(", "))));
     }
-    let root_link = roots[0].clone();
+    let root_link = roots[0].to_string();
     // Path from the root to the tip.
-    let by_parent = |p: &str| joints.iter().filter(move |j| j.parent == p).collect::<Vec<_>>();
     let mut path: Vec<&UJoint> = Vec::new();
     match &opts.tip {
         Some(tip) => {
             if !links.contains_key(tip) {
                 return Err(perr(format!("tip link '{tip}' does not exist")));
             }
-            let mut cur = tip.clone();
-            while cur != root_link {
-                let j = joints
-                    .iter()
-                    .find(|j| j.child == cur)
-                    .ok_or_else(|| perr(format!("link '{cur}' has no parent")))?;
-                path.push(j);
-                cur = j.parent.clone();
+            let mut cur = tip.as_str();
+            while let Some(&j) = parent_of.get(cur) {
+                path.push(&joints[j]);
+                cur = joints[j].parent.as_str();
             }
             path.reverse();
         }
         None => {
-            // Longest chain by number of moving joints (then total joints), deterministic.
-            fn walk<'a>(
-                link: &str,
-                by_parent: &dyn Fn(&str) -> Vec<&'a UJoint>,
-                depth: usize,
-            ) -> Result<Vec<&'a UJoint>, String> {
-                if depth > 200 {
-                    return Err("kinematic loop or chain deeper than 200 joints".into());
-                }
-                let mut best: Vec<&'a UJoint> = Vec::new();
-                let mut kids = by_parent(link);
-                kids.sort_by(|a, b| a.name.cmp(&b.name));
-                for j in kids {
-                    let mut p = vec![j];
-                    p.extend(walk(&j.child, by_parent, depth + 1)?);
-                    let moving = |v: &Vec<&UJoint>| v.iter().filter(|j| j.kind != "fixed").count();
-                    if (moving(&p), p.len()) > (moving(&best), best.len()) {
-                        best = p;
+            // Longest chain by number of moving joints (then total joints); among equals the
+            // first in depth-first order with children sorted by joint name. Iterative, linear.
+            let mut best: (usize, usize, Option<usize>) = (0, 0, None);
+            let mut stack: Vec<(usize, usize, usize)> = Vec::new(); // (joint, moving, total)
+            let push_kids = |stack: &mut Vec<(usize, usize, usize)>, link: &str, m: usize, t: usize| {
+                if let Some(kids) = children_of.get(link) {
+                    for &k in kids.iter().rev() {
+                        let mv = if joints[k].kind == "fixed" { 0 } else { 1 };
+                        stack.push((k, m + mv, t + 1));
                     }
                 }
-                Ok(best)
+            };
+            push_kids(&mut stack, &root_link, 0, 0);
+            while let Some((k, m, t)) = stack.pop() {
+                if (m, t) > (best.0, best.1) {
+                    best = (m, t, Some(k));
+                }
+                push_kids(&mut stack, &joints[k].child, m, t);
             }
-            path = walk(&root_link, &by_parent, 0).map_err(perr)?;
+            let mut cur = best.2;
+            while let Some(k) = cur {
+                path.push(&joints[k]);
+                cur = parent_of.get(joints[k].parent.as_str()).copied();
+            }
+            path.reverse();
         }
     }
     let moving: Vec<&&UJoint> = path.iter().filter(|j| j.kind != "fixed").collect();
@@ -318,22 +458,29 @@ pub fn parse_urdf(text: &str, file: &str, opts: &UrdfOptions) -> Result<Robot, R
         }
         let a = j.axis / norm;
         let c = Frame::new(z_to(&a), Vector3::zeros());
-        // child link frame = parent * origin * Rot(a, q) = parent * origin * C * Rz(q) * C^-1
+        // child link frame = parent * origin * C * Rz(q) * C^-1
         let pre = last_c_inv.mul(&acc).mul(&j.origin).mul(&c);
         let c_inv = c.inverse();
         let continuous = j.kind == "continuous";
-        let (lo, hi, vel, eff) = match j.limit {
-            Some(l) => l,
-            None if continuous => (None, None, None, None),
+        let attr = |v: &Option<String>, field: &str, b: Bounds| {
+            number(v.as_deref(), b).map_err(|r| RobotError::invalid(file, loc, field, r))
+        };
+        let [lo, hi, vel, eff] = match &j.limit {
+            Some(l) => l.clone(),
+            None if continuous => [None, None, None, None],
             None => return Err(RobotError::invalid(file, loc, "limit", "revolute joint without <limit>")),
         };
-        let vel = vel.ok_or_else(|| RobotError::invalid(file, loc, "limit.velocity", "missing"))?;
-        let eff = eff.ok_or_else(|| RobotError::invalid(file, loc, "limit.effort", "missing"))?;
+        let vel = attr(&vel, "limit.velocity", limits::VELOCITY)?
+            .ok_or_else(|| RobotError::invalid(file, loc, "limit.velocity", "missing"))?;
+        let eff = attr(&eff, "limit.effort", limits::TORQUE)?
+            .ok_or_else(|| RobotError::invalid(file, loc, "limit.effort", "missing"))?;
         let (q_min, q_max) = if continuous {
             (f64::NEG_INFINITY, f64::INFINITY)
         } else {
-            let lo = lo.ok_or_else(|| RobotError::invalid(file, loc, "limit.lower", "missing"))?;
-            let hi = hi.ok_or_else(|| RobotError::invalid(file, loc, "limit.upper", "missing"))?;
+            let lo = attr(&lo, "limit.lower", limits::ANGLE)?
+                .ok_or_else(|| RobotError::invalid(file, loc, "limit.lower", "missing"))?;
+            let hi = attr(&hi, "limit.upper", limits::ANGLE)?
+                .ok_or_else(|| RobotError::invalid(file, loc, "limit.upper", "missing"))?;
             if lo >= hi {
                 return Err(RobotError::invalid(
                     file,
@@ -344,14 +491,8 @@ pub fn parse_urdf(text: &str, file: &str, opts: &UrdfOptions) -> Result<Robot, R
             }
             (lo, hi)
         };
-        if vel <= 0.0 || eff <= 0.0 {
-            return Err(RobotError::invalid(
-                file,
-                loc,
-                "limit",
-                format!("velocity ({vel}) and effort ({eff}) must be > 0"),
-            ));
-        }
+        let damping = attr(&j.dynamics[0], "dynamics.damping", limits::FRICTION)?.unwrap_or(0.0);
+        let friction = attr(&j.dynamics[1], "dynamics.friction", limits::FRICTION)?.unwrap_or(0.0);
         let link = &links[&j.child];
         for (pose, shape) in &link.collision {
             collision.shapes.push(LinkShape { link: i + 1, pose: c_inv.mul(pose), shape: shape.clone() });
@@ -359,14 +500,6 @@ pub fn parse_urdf(text: &str, file: &str, opts: &UrdfOptions) -> Result<Robot, R
         let (iorig, mass, iv) = link.inertial.ok_or_else(|| {
             RobotError::invalid(file, loc, "inertial", format!("link '{}' has no <inertial>", j.child))
         })?;
-        if !(mass > 0.0) {
-            return Err(RobotError::invalid(
-                file,
-                loc,
-                "inertial.mass",
-                format!("link '{}': must be > 0 kg, got {mass}", j.child),
-            ));
-        }
         let i_local = Matrix3::new(iv[0], iv[1], iv[2], iv[1], iv[3], iv[4], iv[2], iv[4], iv[5]);
         let inertia = iorig.rot * i_local * iorig.rot.transpose();
         check_inertia(&inertia).map_err(|r| {
@@ -388,7 +521,7 @@ pub fn parse_urdf(text: &str, file: &str, opts: &UrdfOptions) -> Result<Robot, R
             },
             link_frame: c_inv,
             inertial: Inertial { mass, com: iorig.pos, inertia },
-            friction: Friction { viscous: j.damping, coulomb: j.friction, smoothing: opts.coulomb_smoothing },
+            friction: Friction { viscous: damping, coulomb: friction, smoothing: opts.coulomb_smoothing },
         });
         last_c_inv = c_inv;
         acc = Frame::identity();
@@ -412,6 +545,6 @@ pub fn parse_urdf(text: &str, file: &str, opts: &UrdfOptions) -> Result<Robot, R
 /// Load a URDF file from disk.
 pub fn load_urdf(path: &std::path::Path, opts: &UrdfOptions) -> Result<Robot, RobotError> {
     let file = path.display().to_string();
-    let text = crate::files::read_to_string(path)?;
+    let text = limits::read_bounded(path, limits::URDF_MAX_BYTES)?;
     parse_urdf(&text, &file, opts)
 }

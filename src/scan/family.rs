@@ -24,6 +24,7 @@
 //! ```
 
 use crate::robot::file::RobotFile;
+use crate::robot::limits;
 use crate::robot::{self, Convention, Robot};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -46,6 +47,20 @@ pub enum FamilyError {
     },
 }
 
+/// Most members a family may have (a grid's product of `steps`, or the `[[robots]]` list).
+/// Members are held in memory (about 60 bytes each at two parameters), so this bounds a
+/// family at roughly 0.6 GB.
+pub const MAX_FAMILY_SIZE: usize = 10_000_000;
+
+/// The admissible values of a swept parameter: lengths for `a<i>`, `d<i>`, angles for
+/// `alpha<i>`, `offset<i>` (see [`crate::robot::limits`]).
+fn param_bounds(key: &str) -> limits::Bounds {
+    match key {
+        "a" | "d" => limits::LENGTH,
+        _ => limits::ANGLE,
+    }
+}
+
 /// One swept parameter range.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -56,7 +71,8 @@ pub struct Range {
     pub from: f64,
     /// Last value, included (m or rad).
     pub to: f64,
-    /// Number of values (>= 1; 1 means `from` only).
+    /// Number of values (>= 1; 1 means `from` only). The product over the ranges is at most
+    /// [`MAX_FAMILY_SIZE`].
     pub steps: usize,
 }
 
@@ -108,13 +124,14 @@ impl Family {
     /// Read a family file.
     pub fn load(path: &std::path::Path) -> Result<Family, FamilyError> {
         let file = path.display().to_string();
-        let text = crate::files::read_to_string(path)?;
+        let text = limits::read_bounded(path, limits::TOML_MAX_BYTES)?;
         let dir = path.parent().unwrap_or(std::path::Path::new("."));
         Family::parse(&text, &file, dir)
     }
 
     /// Parse family TOML text; relative base paths resolve against `dir`.
     pub fn parse(text: &str, file: &str, dir: &std::path::Path) -> Result<Family, FamilyError> {
+        limits::check_size(text, file, limits::TOML_MAX_BYTES)?;
         let ff: FamilyFile =
             toml::from_str(text).map_err(|e| crate::files::FileError::parse(file, e.to_string()))?;
         let invalid = |field: &str, reason: String| {
@@ -161,26 +178,39 @@ impl Family {
             let mut params = Vec::new();
             for (k, r) in ff.grid.iter().enumerate() {
                 let field = format!("grid[{k}].param");
-                if parse_param(&r.param, n).is_none() {
+                let Some((_, key)) = parse_param(&r.param, n) else {
                     return Err(invalid(
                         &field,
                         format!("`{}` is not a<i>, d<i>, alpha<i> or offset<i> with 1 <= i <= {n}", r.param),
                     ));
-                }
+                };
                 if params.contains(&r.param) {
                     return Err(invalid(&field, format!("`{}` appears twice", r.param)));
                 }
                 if r.steps == 0 {
                     return Err(invalid(&format!("grid[{k}].steps"), "must be >= 1".into()));
                 }
-                if !r.from.is_finite() || !r.to.is_finite() {
-                    return Err(invalid(&format!("grid[{k}].from"), "must be finite".into()));
+                for (end, x) in [("from", r.from), ("to", r.to)] {
+                    param_bounds(key).check(x).map_err(|reason| invalid(&format!("grid[{k}].{end}"), reason))?;
                 }
                 params.push(r.param.clone());
             }
-            let total: usize = ff.grid.iter().map(|r| r.steps).product();
-            if total > 50_000_000 {
-                return Err(invalid("grid", format!("{total} robots is more than 50 million")));
+            // Checked: a product that overflows (or exceeds the maximum) is an error, never a
+            // wrapped-around small family.
+            let mut total: usize = 1;
+            for (k, r) in ff.grid.iter().enumerate() {
+                total = match total.checked_mul(r.steps) {
+                    Some(t) if t <= MAX_FAMILY_SIZE => t,
+                    _ => {
+                        return Err(invalid(
+                            &format!("grid[{k}].steps"),
+                            format!(
+                                "the grid has more than {MAX_FAMILY_SIZE} members (the most a family may have): {}",
+                                ff.grid.iter().map(|r| r.steps.to_string()).collect::<Vec<_>>().join(" x ")
+                            ),
+                        ))
+                    }
+                };
             }
             let mut members = Vec::with_capacity(total);
             for idx in 0..total {
@@ -199,6 +229,12 @@ impl Family {
             }
             (params, members)
         } else {
+            if ff.robots.len() > MAX_FAMILY_SIZE {
+                return Err(invalid(
+                    "robots",
+                    format!("{} robots is more than the {MAX_FAMILY_SIZE} a family may have", ff.robots.len()),
+                ));
+            }
             let params: Vec<String> = ff.robots[0].keys().cloned().collect();
             for p in &params {
                 if parse_param(p, n).is_none() {
@@ -217,9 +253,11 @@ impl Family {
                         format!("has keys {keys:?}, expected {params:?} like robots[0]"),
                     ));
                 }
-                let v: Vec<f64> = params.iter().map(|p| m[p]).collect();
-                if v.iter().any(|x| !x.is_finite()) {
-                    return Err(invalid(&format!("robots[{k}]"), "values must be finite".into()));
+                let mut v = Vec::with_capacity(params.len());
+                for p in &params {
+                    let (_, key) = parse_param(p, n).expect("checked above");
+                    let x = param_bounds(key).check(m[p]).map_err(|r| invalid(&format!("robots[{k}].{p}"), r))?;
+                    v.push(x);
                 }
                 members.push(v);
             }
@@ -309,6 +347,50 @@ steps = 2
         for (text, word) in cases {
             let e = Family::parse(text, "t.toml", std::path::Path::new(".")).unwrap_err().to_string();
             assert!(e.contains(word) && e.contains("t.toml"), "`{e}` lacks `{word}`");
+        }
+    }
+
+    fn grid2(steps1: &str, steps2: &str) -> String {
+        format!(
+            "name = \"t\"\nbase = \"orth3r\"\n[[grid]]\nparam = \"a2\"\nfrom = 0.1\nto = 1.0\nsteps = {steps1}\n\
+             [[grid]]\nparam = \"a3\"\nfrom = 0.1\nto = 1.0\nsteps = {steps2}\n"
+        )
+    }
+
+    /// 15.11: the grid size is computed with checked arithmetic and capped: two ranges of 2^32
+    /// steps panicked (overflow to 0), `9223372036854775811` x 2 wrapped around to 6 members.
+    #[test]
+    fn grid_size_overflow_is_an_error_not_a_panic_or_a_wrap() {
+        for (a, b) in [("4294967296", "4294967296"), ("9223372036854775807", "2"), ("10001", "1000")] {
+            let r = std::panic::catch_unwind(|| Family::parse(&grid2(a, b), "t.toml", std::path::Path::new(".")));
+            let e = r.expect("no panic").expect_err("refused").to_string();
+            assert!(e.contains("steps") && e.contains(&MAX_FAMILY_SIZE.to_string()), "{a} x {b}: {e}");
+        }
+        // Beyond i64 the TOML parser refuses the integer itself, naming the key.
+        let e = Family::parse(&grid2("9223372036854775811", "2"), "t.toml", std::path::Path::new("."))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("steps"), "{e}");
+        assert_eq!(Family::parse(&grid2("100", "100"), "t.toml", std::path::Path::new(".")).unwrap().len(), 10_000);
+    }
+
+    /// 15.10 and 15.18: range ends and listed values are finite and physically sensible, and
+    /// the error names the end that is wrong (`to = inf` was blamed on `from`).
+    #[test]
+    fn family_values_are_in_range_and_named() {
+        let grid = |from: &str, to: &str| {
+            format!("name = \"t\"\nbase = \"orth3r\"\n[[grid]]\nparam = \"a2\"\nfrom = {from}\nto = {to}\nsteps = 3\n")
+        };
+        let cases = [
+            (grid("0.0", "inf"), "grid[0].to"),
+            (grid("nan", "1.0"), "grid[0].from"),
+            (grid("0.0", "1e200"), "grid[0].to"),
+            ("name = \"t\"\nbase = \"orth3r\"\n[[robots]]\na2 = 1e200\n".to_string(), "robots[0].a2"),
+            ("name = \"t\"\nbase = \"orth3r\"\n[[robots]]\nalpha2 = 1.0\n[[robots]]\nalpha2 = -1e300\n".to_string(), "robots[1].alpha2"),
+        ];
+        for (text, field) in cases {
+            let e = Family::parse(&text, "t.toml", std::path::Path::new(".")).unwrap_err().to_string();
+            assert!(e.contains(&format!("`{field}`")), "{field}: {e}");
         }
     }
 }
