@@ -75,7 +75,7 @@ struct SceneFile {
 impl Scene {
     /// Parse and validate TOML text; `file` names the source in messages.
     pub fn parse(text: &str, file: &str) -> Result<Scene, RobotError> {
-        limits::check_size(text, file, limits::TOML_MAX_BYTES)?;
+        limits::check_toml(text, file)?;
         let raw: SceneFile = toml::from_str(text)
             .map_err(|e| RobotError::from(crate::files::FileError::parse(file, e.to_string())))?;
         let mut scene = Scene {

@@ -81,7 +81,7 @@ impl ExperimentConfig {
 
     /// Parse and validate experiment TOML text.
     pub fn parse(text: &str, file: &str) -> Result<ExperimentConfig, ExperimentError> {
-        crate::robot::limits::check_size(text, file, crate::robot::limits::TOML_MAX_BYTES)?;
+        crate::robot::limits::check_toml(text, file)?;
         let c: ExperimentConfig =
             toml::from_str(text).map_err(|e| crate::files::FileError::parse(file, e.to_string()))?;
         let invalid = |field: String, reason: String| {

@@ -273,7 +273,7 @@ pub fn check_inertia(i: &Matrix3<f64>) -> Result<(), String> {
 impl RobotFile {
     /// Parse TOML text; `file` names the source in messages.
     pub fn parse(text: &str, file: &str) -> Result<RobotFile, RobotError> {
-        limits::check_size(text, file, limits::TOML_MAX_BYTES)?;
+        limits::check_toml(text, file)?;
         toml::from_str(text)
             .map_err(|e| RobotError::from(crate::files::FileError::parse(file, e.to_string())))
     }

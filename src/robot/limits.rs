@@ -169,6 +169,66 @@ pub fn read_bounded(path: &std::path::Path, max: usize) -> Result<String, crate:
     Ok(text)
 }
 
+/// Deepest nesting of arrays and inline tables in a TOML file (ours need 2).
+pub const TOML_MAX_DEPTH: usize = 32;
+
+/// `Err` naming `file` and the line when arrays or inline tables of the TOML `text` nest deeper
+/// than [`TOML_MAX_DEPTH`]: a linear scan that skips strings and comments, run before the TOML
+/// parser so that it never recurses deep enough to exhaust the stack.
+pub fn check_toml_depth(text: &str, file: &str) -> Result<(), crate::files::FileError> {
+    let b = text.as_bytes();
+    let (mut i, mut depth, mut line) = (0usize, 0usize, 1usize);
+    while i < b.len() {
+        match b[i] {
+            b'\n' => line += 1,
+            b'#' => {
+                while i + 1 < b.len() && b[i + 1] != b'\n' {
+                    i += 1;
+                }
+            }
+            q @ (b'"' | b'\'') => {
+                if b[i..].starts_with(&[q, q, q]) {
+                    i += 3;
+                    while i < b.len() && !b[i..].starts_with(&[q, q, q]) {
+                        if b[i] == b'\n' {
+                            line += 1;
+                        }
+                        if q == b'"' && b[i] == b'\\' {
+                            i += 1;
+                        }
+                        i += 1;
+                    }
+                    i += 2;
+                } else {
+                    i += 1;
+                    while i < b.len() && b[i] != q && b[i] != b'\n' {
+                        if q == b'"' && b[i] == b'\\' {
+                            i += 1;
+                        }
+                        i += 1;
+                    }
+                    if i < b.len() && b[i] == b'\n' {
+                        line += 1;
+                    }
+                }
+            }
+            b'[' | b'{' => {
+                depth += 1;
+                if depth > TOML_MAX_DEPTH {
+                    return Err(crate::files::FileError::parse(
+                        file,
+                        format!("arrays or tables nested deeper than {TOML_MAX_DEPTH} levels (line {line})"),
+                    ));
+                }
+            }
+            b']' | b'}' => depth = depth.saturating_sub(1),
+            _ => {}
+        }
+        i += 1;
+    }
+    Ok(())
+}
+
 /// `Err` naming `file` when `text` is longer than `max` bytes.
 pub fn check_size(text: &str, file: &str, max: usize) -> Result<(), crate::files::FileError> {
     if text.len() > max {
@@ -178,6 +238,13 @@ pub fn check_size(text: &str, file: &str, max: usize) -> Result<(), crate::files
         ));
     }
     Ok(())
+}
+
+/// The checks every TOML loader runs before parsing: at most [`TOML_MAX_BYTES`] bytes and at
+/// most [`TOML_MAX_DEPTH`] levels of nesting.
+pub fn check_toml(text: &str, file: &str) -> Result<(), crate::files::FileError> {
+    check_size(text, file, TOML_MAX_BYTES)?;
+    check_toml_depth(text, file)
 }
 
 #[cfg(test)]
@@ -194,6 +261,16 @@ mod tests {
         assert!(FRICTION.check(-1.0).unwrap_err().contains(">= 0"));
         assert!(ANGLE.check(f64::INFINITY).is_err());
         assert!(SIZE.check(1e-300).is_err());
+    }
+
+    #[test]
+    fn toml_nesting_is_bounded_and_strings_do_not_count() {
+        assert!(check_toml_depth("a = [[1, 2], [3]]\n[[joints]]\nb = \"[[[[[[\"\n", "t").is_ok());
+        let deep = format!("a = {}{}\n", "[".repeat(100_000), "]".repeat(100_000));
+        let e = check_toml_depth(&deep, "t.toml").unwrap_err().to_string();
+        assert!(e.contains("t.toml") && e.contains("line 1"), "{e}");
+        let s = format!("a = '''{}'''\n# {}\n", "[".repeat(100), "{".repeat(100));
+        assert!(check_toml_depth(&s, "t").is_ok());
     }
 
     #[test]

@@ -245,7 +245,15 @@ pub fn parse_urdf(text: &str, file: &str, opts: &UrdfOptions) -> Result<Robot, R
     })?;
     let xml_opts = roxmltree::ParsingOptions { allow_dtd: false, nodes_limit: limits::XML_MAX_NODES };
     let doc = roxmltree::Document::parse_with_options(text, xml_opts)
-        .map_err(|e| perr(format!("not valid XML: {e}")))?;
+        .map_err(|e| match e {
+            roxmltree::Error::UnexpectedEndOfStream => {
+                perr(format!("not valid XML: the file ends inside an element (line {})", text.lines().count()))
+            }
+            roxmltree::Error::NodesLimitReached => {
+                perr(format!("not valid XML: more than {} nodes", limits::XML_MAX_NODES))
+            }
+            e => perr(format!("not valid XML: {e}")),
+        })?;
     let root = doc.root_element();
     if !root.has_tag_name("robot") {
         return Err(perr(format!("root element is <{}>, expected <robot>", root.tag_name().name())));

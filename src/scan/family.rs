@@ -131,7 +131,7 @@ impl Family {
 
     /// Parse family TOML text; relative base paths resolve against `dir`.
     pub fn parse(text: &str, file: &str, dir: &std::path::Path) -> Result<Family, FamilyError> {
-        limits::check_size(text, file, limits::TOML_MAX_BYTES)?;
+        limits::check_toml(text, file)?;
         let ff: FamilyFile =
             toml::from_str(text).map_err(|e| crate::files::FileError::parse(file, e.to_string()))?;
         let invalid = |field: &str, reason: String| {
