@@ -33,9 +33,9 @@ use std::time::{Duration, Instant};
 mod cli_common;
 
 /// Cases per property in the default `cargo test` run.
-const CASES: u32 = 96;
+const CASES: u32 = 256;
 /// Cases per property in the `--ignored` long run.
-const LONG_CASES: u32 = 3000;
+const LONG_CASES: u32 = 20_000;
 /// Wall time one case may take (release build; the slowest loader case takes milliseconds).
 const CASE_TIME_LIMIT: Duration = Duration::from_secs(5);
 
@@ -133,13 +133,13 @@ enum Mutation {
 
 fn mutation() -> impl Strategy<Value = Mutation> {
     prop_oneof![
-        any::<usize>().prop_map(Mutation::DeleteLine),
-        any::<usize>().prop_map(Mutation::DuplicateLine),
-        (any::<usize>(), any::<usize>()).prop_map(|(a, b)| Mutation::SwapLines(a, b)),
+        1 => any::<usize>().prop_map(Mutation::DeleteLine),
+        1 => any::<usize>().prop_map(Mutation::DuplicateLine),
+        1 => (any::<usize>(), any::<usize>()).prop_map(|(a, b)| Mutation::SwapLines(a, b)),
         4 => (any::<usize>(), 0..NUMBERS.len()).prop_map(|(k, r)| Mutation::Number(k, r)),
-        (0usize..1000).prop_map(Mutation::Truncate),
-        (any::<usize>(), "[ -~\n\t\u{1b}\u{0}é]{0,16}").prop_map(|(p, s)| Mutation::Insert(p, s)),
-        (any::<usize>(), prop::sample::select(vec![3usize, 40, 300, 20_000])).prop_map(|(l, n)| Mutation::Nest(l, n)),
+        1 => (0usize..1000).prop_map(Mutation::Truncate),
+        1 => (any::<usize>(), "[ -~\n\t\u{1b}\u{0}é]{0,16}").prop_map(|(p, s)| Mutation::Insert(p, s)),
+        1 => (any::<usize>(), prop::sample::select(vec![3usize, 40, 300, 20_000])).prop_map(|(l, n)| Mutation::Nest(l, n)),
     ]
 }
 
@@ -253,6 +253,17 @@ fn locates(msg: &str) -> bool {
 
 /// Run `f` on a case: no panic, bounded time, `Ok` or an error naming `file` and a place.
 fn check_case<T>(what: &str, file: &str, input: &str, f: impl FnOnce() -> Result<T, String>) -> Result<Option<T>, TestCaseError> {
+    check_case_at(what, file, true, input, f)
+}
+
+/// [`check_case`]; without `place`, naming `file` (a flag) is enough.
+fn check_case_at<T>(
+    what: &str,
+    file: &str,
+    place: bool,
+    input: &str,
+    f: impl FnOnce() -> Result<T, String>,
+) -> Result<Option<T>, TestCaseError> {
     let t = Instant::now();
     let r = catch_unwind(AssertUnwindSafe(f));
     let dt = t.elapsed();
@@ -276,7 +287,7 @@ fn check_case<T>(what: &str, file: &str, input: &str, f: impl FnOnce() -> Result
     match r {
         Ok(v) => Ok(Some(v)),
         Err(e) => {
-            if !e.contains(file) || !locates(&e) {
+            if !e.contains(file) || (place && !locates(&e)) {
                 return Err(TestCaseError::fail(format!("{what}: error `{e}` does not name {file} and a place; input:\n{}", show())));
             }
             Ok(None)
@@ -284,16 +295,32 @@ fn check_case<T>(what: &str, file: &str, input: &str, f: impl FnOnce() -> Result
     }
 }
 
-/// A loaded robot is usable: FK and det J at the middle of the sampling ranges are finite and
-/// its collision model builds.
+/// A loaded robot is usable: at three configurations spread over its sampling ranges, FK,
+/// det J, manipulability and the inverse dynamics at the velocity limits are finite; the joint
+/// relevance (`robot show`) and the collision model build.
 fn use_robot(r: &Robot) -> Result<(), TestCaseError> {
-    let q: Vec<f64> = (0..r.dof()).map(|i| {
-        let (lo, hi) = r.sampling_range(i);
-        0.5 * (lo + hi)
-    }).collect();
-    let t = cuspidal::kinematics::fk(r, &q);
-    let d = cuspidal::kinematics::det_j(r, &q);
-    prop_assert!(t.pos.iter().all(|x| x.is_finite()) && d.is_finite(), "{}: fk {:?}, det J {d}", r.name, t.pos);
+    let _ = cuspidal::kinematics::relevant_joints(r);
+    for f in [0.1, 0.5, 0.9] {
+        let q: Vec<f64> = (0..r.dof())
+            .map(|i| {
+                let (lo, hi) = r.sampling_range(i);
+                lo + f * (hi - lo)
+            })
+            .collect();
+        let qd: Vec<f64> = r.joints.iter().map(|j| j.limits.qd_max).collect();
+        let qdd: Vec<f64> = r.joints.iter().map(|j| j.limits.qdd_max).collect();
+        let t = cuspidal::kinematics::fk(r, &q);
+        let d = cuspidal::kinematics::det_j(r, &q);
+        let mu = cuspidal::kinematics::manipulability(r, &q);
+        let tau = cuspidal::dynamics::rnea::inverse_dynamics(r, &q, &qd, &qdd);
+        prop_assert!(
+            t.pos.iter().all(|x| x.is_finite()) && d.is_finite() && mu.is_finite(),
+            "{}: fk {:?}, det J {d}, mu {mu}",
+            r.name,
+            t.pos
+        );
+        prop_assert!(tau[..r.dof()].iter().all(|x| x.is_finite()), "{}: tau {:?}", r.name, &tau[..r.dof()]);
+    }
     prop_assert!(CollisionModel::new(r, None).is_ok(), "{}: collision model", r.name);
     Ok(())
 }
@@ -423,15 +450,15 @@ fn cli_property(cases: u32, seed: u64) {
     runner(cases, seed)
         .run(&(cli_input(), any::<bool>()), |(s, deg)| {
             // The flag stands in for the file: every error must name it.
-            check_case("parse_list", "--q", &s, || cli_common::parse_list(&s, "--q", deg).map_err(|e| format!("{e:#}")))?;
-            let q = check_case("parse_q_flag", "--q0", &s, || {
+            check_case_at("parse_list", "--q", false, &s, || cli_common::parse_list(&s, "--q", deg).map_err(|e| format!("{e:#}")))?;
+            let q = check_case_at("parse_q_flag", "--q0", false, &s, || {
                 cli_common::parse_q_flag(&orth, &s, "--q0", deg).map_err(|e| format!("{e:#}"))
             })?;
             if let Some(q) = q {
                 prop_assert_eq!(q.len(), 3);
                 prop_assert!(q.iter().all(|x| x.is_finite()));
             }
-            check_case("parse_task_target", "--pose", &s, || {
+            check_case_at("parse_task_target", "--pose", false, &s, || {
                 cli_common::parse_task_target(&crx, &s, "--pose", deg).map_err(|e| format!("{e:#}"))
             })?;
             Ok(())

@@ -22,7 +22,7 @@
 //! | clearance | `[0, 1e3]` m | scene `margin` |
 //! | tolerance | `[1e-6, 1e3]` m | scene `tolerance` |
 //!
-//! NaN and infinities are never accepted. Joint limits of `+-1e3` rad (159 turns) leave room for
+//! NaN and infinities are never accepted, nor nonzero magnitudes below [`TINY`] (`1e-30`). Joint limits of `+-1e3` rad (159 turns) leave room for
 //! multi-turn joints; a joint without stops is written `continuous = true`.
 //!
 //! Sizes of the files themselves: a URDF holds at most [`URDF_MAX_BYTES`] bytes, nests elements at
@@ -65,6 +65,11 @@ impl Bounds {
         if !x.is_finite() {
             return Err(format!("{x} is not finite"));
         }
+        if x != 0.0 && x.abs() < TINY {
+            return Err(format!(
+                "{x}: nonzero magnitudes below {TINY:e} are not physical (and underflow in products): write 0"
+            ));
+        }
         if self.contains(x) {
             return Ok(x);
         }
@@ -85,6 +90,11 @@ impl fmt::Display for Bounds {
         write!(f, "{open}{}, {}]", self.lo, self.hi)
     }
 }
+
+/// Smallest nonzero magnitude of any value (a picometre is 1e-12 m): smaller ones such as
+/// `"pi/1e308"` are refused rather than read, since products of a few of them underflow to
+/// subnormal numbers and the eliminations of det J then divide by them.
+pub const TINY: f64 = 1e-30;
 
 /// Signed lengths and coordinates (m).
 pub const LENGTH: Bounds = Bounds::closed(-1e3, 1e3, "m");
@@ -261,6 +271,9 @@ mod tests {
         assert!(FRICTION.check(-1.0).unwrap_err().contains(">= 0"));
         assert!(ANGLE.check(f64::INFINITY).is_err());
         assert!(SIZE.check(1e-300).is_err());
+        assert!(ANGLE.check(std::f64::consts::PI / 1e308).unwrap_err().contains("write 0"));
+        assert_eq!(ANGLE.check(-1.2246467991473532e-16), Ok(-1.2246467991473532e-16));
+        assert_eq!(LENGTH.check(-0.0), Ok(-0.0));
     }
 
     #[test]

@@ -246,23 +246,34 @@ pub fn parse_urdf(text: &str, file: &str, opts: &UrdfOptions) -> Result<Robot, R
     let xml_opts = roxmltree::ParsingOptions { allow_dtd: false, nodes_limit: limits::XML_MAX_NODES };
     let doc = roxmltree::Document::parse_with_options(text, xml_opts)
         .map_err(|e| match e {
-            roxmltree::Error::UnexpectedEndOfStream => {
-                perr(format!("not valid XML: the file ends inside an element (line {})", text.lines().count()))
-            }
             roxmltree::Error::NodesLimitReached => {
                 perr(format!("not valid XML: more than {} nodes", limits::XML_MAX_NODES))
             }
-            e => perr(format!("not valid XML: {e}")),
+            e => {
+                // Most messages carry `row:col`; the others are about the end of the file.
+                let pos = e.pos();
+                let msg = e.to_string();
+                if msg.contains(&pos.to_string()) {
+                    perr(format!("not valid XML: {msg}"))
+                } else {
+                    perr(format!("not valid XML: {msg} (at the end of the file, line {})", text.lines().count()))
+                }
+            }
         })?;
+    let line_of = |n: roxmltree::Node| doc.text_pos_at(n.range().start).row;
     let root = doc.root_element();
     if !root.has_tag_name("robot") {
-        return Err(perr(format!("root element is <{}>, expected <robot>", root.tag_name().name())));
+        return Err(perr(format!(
+            "root element is <{}> (line {}), expected <robot>",
+            root.tag_name().name(),
+            line_of(root)
+        )));
     }
     let name = root.attribute("name").unwrap_or("urdf_robot").to_string();
     limits::check_name(&name).map_err(|r| RobotError::invalid(file, None, "robot name", r))?;
     let mut links: HashMap<String, ULink> = HashMap::new();
     for l in root.children().filter(|c| c.has_tag_name("link")) {
-        let lname = l.attribute("name").ok_or_else(|| perr("a <link> has no name".into()))?;
+        let lname = l.attribute("name").ok_or_else(|| perr(format!("a <link> (line {}) has no name", line_of(l))))?;
         limits::check_name(lname).map_err(|r| RobotError::invalid(file, None, "link name", r))?;
         if links.contains_key(lname) {
             return Err(perr(format!("duplicate link name '{lname}'")));
@@ -297,7 +308,7 @@ pub fn parse_urdf(text: &str, file: &str, opts: &UrdfOptions) -> Result<Robot, R
     let mut joints: Vec<UJoint> = Vec::new();
     let mut joint_names: HashMap<String, usize> = HashMap::new();
     for j in root.children().filter(|c| c.has_tag_name("joint")) {
-        let jname = j.attribute("name").ok_or_else(|| perr("a <joint> has no name".into()))?.to_string();
+        let jname = j.attribute("name").ok_or_else(|| perr(format!("a <joint> (line {}) has no name", line_of(j))))?.to_string();
         limits::check_name(&jname).map_err(|r| RobotError::invalid(file, None, "joint name", r))?;
         if joint_names.insert(jname.clone(), joints.len()).is_some() {
             return Err(perr(format!("duplicate joint name '{jname}'")));
