@@ -481,6 +481,9 @@ fn urdf_numbers_are_checked_and_named() {
         (u.replacen("<origin xyz=\"0.0 0.0 0.0\" rpy=\"0.3 -0.7 1.1\"/>", "<origin xyz=\"1e300 0.0 0.0\" rpy=\"0.3 -0.7 1.1\"/>", 1), vec!["shoulder_pan_joint", "origin.xyz"]),
         (u.replacen("<link name=\"link_2\">", "<link name=\"link_1\"/>\n<link name=\"link_2\">", 1), vec!["duplicate link name 'link_1'"]),
     ];
+    let opts = robot::urdf::UrdfOptions { qdd_max: f64::NAN, ..Default::default() };
+    let e = robot::urdf::parse_urdf(&u, "r.urdf", &opts).unwrap_err().to_string();
+    assert!(e.contains("options.qdd_max") && e.contains("not finite"), "{e}");
     for (text, words) in cases {
         let e = urdf_err(&text);
         for w in &words {
@@ -517,6 +520,7 @@ fn urdf_graph_errors_are_fast_and_named() {
     let e = urdf_err(&diamond_urdf(60));
     assert!(e.contains("has two parent joints"), "{e}");
     assert!(t.elapsed().as_secs_f64() < 2.0, "diamond took {:?}", t.elapsed());
+    eprintln!("60-level diamond URDF refused in {:?}", t.elapsed());
 
     let u = ur10_urdf_text();
     // A loop: the base gets a parent from the last link (no root left, then a cycle).
@@ -535,6 +539,7 @@ fn urdf_graph_errors_are_fast_and_named() {
         .expect("no stack overflow or panic");
     assert!(e.contains("nested deeper than"), "{e}");
     assert!(t.elapsed().as_secs_f64() < 2.0);
+    eprintln!("20,000 nested elements refused in {:?}", t.elapsed());
 
     // A chain of 5,000 fixed joints ending in three revolute ones loads quickly (the old
     // search gave up at 200 joints).
@@ -550,6 +555,7 @@ fn urdf_graph_errors_are_fast_and_named() {
     let r = robot::urdf::parse_urdf(&s, "long.urdf", &robot::urdf::UrdfOptions::default()).unwrap();
     assert_eq!(r.dof(), 3);
     assert!(t.elapsed().as_secs_f64() < 2.0, "long chain took {:?}", t.elapsed());
+    eprintln!("5,003-joint chain loaded in {:?}", t.elapsed());
 }
 
 /// 15.13: the convex hull check is O(n log n): 3,000 points (25 s with the old O(n^3) test)
@@ -569,6 +575,7 @@ fn convex_hull_check_is_fast_and_refuses_flat_sets() {
     let s = Scene::parse(&text, "hull.toml").unwrap();
     assert_eq!(s.obstacles.len(), 1);
     assert!(t.elapsed().as_secs_f64() < 2.0, "3000-point hull took {:?}", t.elapsed());
+    eprintln!("3,000-point convex hull validated in {:?}", t.elapsed());
     let flat = "[[obstacles]]\nshape = \"convex\"\npoints = [[0,0,0],[1,0,0],[0,1,0],[1,1,0],[0.5,0.5,0]]\n";
     let e = Scene::parse(flat, "flat.toml").unwrap_err().to_string();
     assert!(e.contains("obstacles[0].points") && e.contains("coplanar"), "{e}");

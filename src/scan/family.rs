@@ -22,6 +22,13 @@
 //! # a2 = 1.0
 //! # a3 = 2.0
 //! ```
+//!
+//! Validation on load: `from`, `to` and listed values are finite and within the ranges of
+//! [`crate::robot::limits`] (lengths `[-1e3, 1e3]` m for `a<i>`, `d<i>`; angles `[-1e3, 1e3]` rad
+//! for `alpha<i>`, `offset<i>`), each error naming its field (`grid[1].to`, `robots[3].a2`); the
+//! number of members (the product of `steps`, computed with checked arithmetic) is at most
+//! [`MAX_FAMILY_SIZE`]. Each member is then built by the same validation as a robot file, so a
+//! member that is not a valid robot is an error row of the sweep, never a panic.
 
 use crate::robot::file::RobotFile;
 use crate::robot::limits;
