@@ -361,3 +361,79 @@ fn a_closed_stdout_pipe_ends_quietly() {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+/// Every command takes `--json` (issue 14.5): each leaf command's help lists it.
+#[test]
+fn every_command_takes_json() {
+    use super::common::run_cli;
+    let leaves: &[&[&str]] = &[
+        &["robot", "show"],
+        &["robot", "list"],
+        &["fk"],
+        &["ik"],
+        &["aspects"],
+        &["workspace"],
+        &["connect"],
+        &["plan", "pair"],
+        &["plan", "ptp"],
+        &["plan", "amc"],
+        &["scan"],
+        &["sweep"],
+        &["merge"],
+        &["plot-sweep"],
+        &["run"],
+    ];
+    for leaf in leaves {
+        let (c, o, e) = run_cli(&[*leaf, &["--help"]].concat());
+        assert_eq!(c, 0, "{leaf:?}: {e}");
+        assert!(o.contains("--json"), "`cuspidal {}` has no --json:\n{o}", leaf.join(" "));
+    }
+    // And the list is complete: every command of `cuspidal --help` is covered.
+    let (_, o, _) = run_cli(&["--help"]);
+    let listed: Vec<&str> = o
+        .lines()
+        .skip_while(|l| !l.starts_with("Commands:"))
+        .skip(1)
+        .take_while(|l| l.starts_with("  "))
+        .filter_map(|l| l.split_whitespace().next())
+        .filter(|c| *c != "help")
+        .collect();
+    assert!(listed.len() >= 12, "{o}");
+    for c in listed {
+        assert!(leaves.iter().any(|l| l[0] == c), "command `{c}` is not in the --json list");
+    }
+}
+
+/// `plan amc` ends its table with a count of the pairs by status and the winner, and takes
+/// `--quiet` (issue 14.7; the bar itself is drawn only on a terminal).
+#[test]
+fn plan_table_ends_with_a_status_summary() {
+    use super::common::run_cli;
+    let (c, o, e) = run_cli(&["plan", "amc", "nonorth3r", "--q0", "0.62753,1.01262,2.60279", "--quiet"]);
+    assert_eq!(c, 0, "{e}");
+    let last: Vec<&str> = o.lines().rev().take(3).collect();
+    assert!(last[0].starts_with("pairs by status: ") && last[0].contains("optimal "), "{o}");
+    assert!(o.contains("best: pair 0 with T = 1.42"), "{o}");
+    assert!(!e.contains('\u{1b}'), "no bar drawn into a pipe: {e}");
+}
+
+/// A negative or malformed value after an option is reported against that option (issue
+/// 15.18), never as "unexpected argument".
+#[test]
+fn bad_option_values_name_their_option() {
+    use super::common::run_cli;
+    let fam = "experiments/orth3r_family.toml";
+    let cases: &[(&[&str], &str)] = &[
+        (&["scan", "orth3r", "--eps", "-1"], "--eps"),
+        (&["scan", "orth3r", "--seed", "-1"], "--seed"),
+        (&["aspects", "orth3r", "--resolution", "-5"], "--resolution"),
+        (&["sweep", fam, "--shard", "-1/2"], "shard `-1/2`"),
+        (&["plan", "pair", "nonorth3r", "--q0", "1,2", "--qT", "1,2,3"], "--q0"),
+        (&["plan", "pair", "nonorth3r", "--q0", "1,2,3", "--qT", "1,2"], "--qT"),
+    ];
+    for (args, name) in cases {
+        let (c, _, e) = run_cli(args);
+        assert_eq!(c, 2, "{args:?}: {e}");
+        assert!(e.contains(name) && !e.contains("unexpected argument"), "{args:?}: {e}");
+    }
+}
