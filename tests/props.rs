@@ -64,9 +64,7 @@ struct Seeds {
 
 fn seeds() -> Seeds {
     let mut robots = read_dir_files("robots", "toml");
-    robots.extend(
-        read_dir_files("tests/data", "toml").into_iter().filter(|t| t.contains("[[joints]]")),
-    );
+    robots.extend(read_dir_files("tests/data", "toml").into_iter().filter(|t| t.contains("[[joints]]")));
     let urdfs = read_dir_files("tests/data", "urdf");
     let scenes = read_dir_files("experiments/scenes", "toml");
     let all = read_dir_files("experiments", "toml");
@@ -150,7 +148,8 @@ fn numbers(text: &str) -> Vec<(usize, usize)> {
     let mut out = Vec::new();
     let mut i = 0;
     while i < b.len() {
-        let starts = b[i].is_ascii_digit() && (i == 0 || !(b[i - 1].is_ascii_alphanumeric() || b[i - 1] == b'_'));
+        let starts =
+            b[i].is_ascii_digit() && (i == 0 || !(b[i - 1].is_ascii_alphanumeric() || b[i - 1] == b'_'));
         if !starts {
             i += 1;
             continue;
@@ -247,12 +246,18 @@ fn apply(text: &str, muts: &[Mutation], xml: bool) -> String {
 
 /// Whether an error message points at a place: a field, a line, a quoted name or a flag.
 fn locates(msg: &str) -> bool {
-    let row_col = msg.as_bytes().windows(3).any(|w| w[0].is_ascii_digit() && w[1] == b':' && w[2].is_ascii_digit());
+    let row_col =
+        msg.as_bytes().windows(3).any(|w| w[0].is_ascii_digit() && w[1] == b':' && w[2].is_ascii_digit());
     msg.contains("field `") || msg.contains("line") || msg.contains('`') || msg.contains('\'') || row_col
 }
 
 /// Run `f` on a case: no panic, bounded time, `Ok` or an error naming `file` and a place.
-fn check_case<T>(what: &str, file: &str, input: &str, f: impl FnOnce() -> Result<T, String>) -> Result<Option<T>, TestCaseError> {
+fn check_case<T>(
+    what: &str,
+    file: &str,
+    input: &str,
+    f: impl FnOnce() -> Result<T, String>,
+) -> Result<Option<T>, TestCaseError> {
     check_case_at(what, file, true, input, f)
 }
 
@@ -277,7 +282,10 @@ fn check_case_at<T>(
     let r = match r {
         Ok(r) => r,
         Err(p) => {
-            let msg = p.downcast_ref::<String>().cloned().or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()));
+            let msg = p
+                .downcast_ref::<String>()
+                .cloned()
+                .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()));
             return Err(TestCaseError::fail(format!("{what}: panic {msg:?} on input:\n{}", show())));
         }
     };
@@ -288,7 +296,10 @@ fn check_case_at<T>(
         Ok(v) => Ok(Some(v)),
         Err(e) => {
             if !e.contains(file) || (place && !locates(&e)) {
-                return Err(TestCaseError::fail(format!("{what}: error `{e}` does not name {file} and a place; input:\n{}", show())));
+                return Err(TestCaseError::fail(format!(
+                    "{what}: error `{e}` does not name {file} and a place; input:\n{}",
+                    show()
+                )));
             }
             Ok(None)
         }
@@ -368,7 +379,8 @@ fn urdf_property(cases: u32, seed: u64) {
         .run(&text_input(seeds().urdfs, true), |t| {
             let file = "fuzz_robot.urdf";
             let r = check_case("URDF", file, &t, || {
-                robot::urdf::parse_urdf(&t, file, &robot::urdf::UrdfOptions::default()).map_err(|e| e.to_string())
+                robot::urdf::parse_urdf(&t, file, &robot::urdf::UrdfOptions::default())
+                    .map_err(|e| e.to_string())
             })?;
             if let Some(r) = r {
                 use_robot(&r)?;
@@ -397,7 +409,9 @@ fn experiment_property(cases: u32, seed: u64) {
     runner(cases, seed)
         .run(&text_input(seeds().experiments, false), |t| {
             let file = "fuzz_experiment.toml";
-            let c = check_case("experiment", file, &t, || ExperimentConfig::parse(&t, file).map_err(|e| e.to_string()))?;
+            let c = check_case("experiment", file, &t, || {
+                ExperimentConfig::parse(&t, file).map_err(|e| e.to_string())
+            })?;
             if let Some(c) = c {
                 for j in &c.jobs {
                     prop_assert!(c.expand(j, "out").is_ok());
@@ -413,7 +427,8 @@ fn family_property(cases: u32, seed: u64) {
     runner(cases, seed)
         .run(&text_input(seeds().families, false), |t| {
             let file = "fuzz_family.toml";
-            let f = check_case("family", file, &t, || Family::parse(&t, file, &dir).map_err(|e| e.to_string()))?;
+            let f =
+                check_case("family", file, &t, || Family::parse(&t, file, &dir).map_err(|e| e.to_string()))?;
             if let Some(f) = f {
                 prop_assert!(f.len() <= cuspidal::scan::family::MAX_FAMILY_SIZE);
                 // Every member either builds or is an error (a sweep's error row), never a panic.
@@ -436,7 +451,8 @@ fn cli_input() -> impl Strategy<Value = String> {
     let tok = prop_oneof![
         "-?[0-9]{1,3}(\\.[0-9]{0,4})?",
         prop::sample::select(NUMBERS.to_vec()).prop_map(str::to_string),
-        prop::sample::select(vec!["pi", "-pi/2", "90deg", "2*pi", "1e3", " ", "", "1,,2", "π", "\u{1b}"]).prop_map(str::to_string),
+        prop::sample::select(vec!["pi", "-pi/2", "90deg", "2*pi", "1e3", " ", "", "1,,2", "π", "\u{1b}"])
+            .prop_map(str::to_string),
     ];
     prop_oneof![
         prop::collection::vec(tok, 0..9).prop_map(|v| v.join(",")),
@@ -450,7 +466,9 @@ fn cli_property(cases: u32, seed: u64) {
     runner(cases, seed)
         .run(&(cli_input(), any::<bool>()), |(s, deg)| {
             // The flag stands in for the file: every error must name it.
-            check_case_at("parse_list", "--q", false, &s, || cli_common::parse_list(&s, "--q", deg).map_err(|e| format!("{e:#}")))?;
+            check_case_at("parse_list", "--q", false, &s, || {
+                cli_common::parse_list(&s, "--q", deg).map_err(|e| format!("{e:#}"))
+            })?;
             let q = check_case_at("parse_q_flag", "--q0", false, &s, || {
                 cli_common::parse_q_flag(&orth, &s, "--q0", deg).map_err(|e| format!("{e:#}"))
             })?;

@@ -387,7 +387,14 @@ fn urdf_err(text: &str) -> String {
 fn absurd_numbers_in_robot_toml_are_refused_naming_the_field() {
     let base = orth3r_text();
     let cases: Vec<(String, &str)> = vec![
-        (base.replacen("q_min = \"-2*pi\"", "q_min = -1e308", 1).replacen("q_max = \"2*pi\"", "q_max = 1e308", 1), "q_min"),
+        (
+            base.replacen("q_min = \"-2*pi\"", "q_min = -1e308", 1).replacen(
+                "q_max = \"2*pi\"",
+                "q_max = 1e308",
+                1,
+            ),
+            "q_min",
+        ),
         (base.replacen("a = 1.0", "a = 1e300", 1), "field `a`"),
         (base.replacen("d = 0.5", "d = -1e300", 1), "field `d`"),
         (base.replacen("alpha = \"pi/2\"", "alpha = 1e300", 1), "field `alpha`"),
@@ -397,8 +404,22 @@ fn absurd_numbers_in_robot_toml_are_refused_naming_the_field() {
         (base.replacen("com = [0.021, 0.0, 0.027]", "com = [0.021, 1e300, 0.027]", 1), "field `com`"),
         (base.replacen("viscous = 5.0", "viscous = 1e300", 1), "field `viscous`"),
         (base.replacen("coulomb_smoothing = 0.02", "coulomb_smoothing = 1e-300", 1), "coulomb_smoothing"),
-        (base.replacen("coulomb_smoothing = 0.02", "coulomb_smoothing = 0.02\ngravity = [0, 0, -1e300]", 1), "gravity"),
-        (base.replacen("coulomb_smoothing = 0.02", "coulomb_smoothing = 0.02\n[tool]\nxyz = [1e300, 0, 0]", 1), "tool.xyz"),
+        (
+            base.replacen(
+                "coulomb_smoothing = 0.02",
+                "coulomb_smoothing = 0.02\ngravity = [0, 0, -1e300]",
+                1,
+            ),
+            "gravity",
+        ),
+        (
+            base.replacen(
+                "coulomb_smoothing = 0.02",
+                "coulomb_smoothing = 0.02\n[tool]\nxyz = [1e300, 0, 0]",
+                1,
+            ),
+            "tool.xyz",
+        ),
         (base.replacen("a = 1.0", "a = inf", 1), "not finite"),
     ];
     for (text, word) in cases {
@@ -408,8 +429,11 @@ fn absurd_numbers_in_robot_toml_are_refused_naming_the_field() {
     // The reproduction of the issue: `robot show` panicked; now exit 2 with the field named.
     let dir = temp_dir("absurd_numbers");
     let p = dir.join("big.toml");
-    std::fs::write(&p, base.replace("q_min = \"-2*pi\"", "q_min = -1e308").replace("q_max = \"2*pi\"", "q_max = 1e308"))
-        .unwrap();
+    std::fs::write(
+        &p,
+        base.replace("q_min = \"-2*pi\"", "q_min = -1e308").replace("q_max = \"2*pi\"", "q_max = 1e308"),
+    )
+    .unwrap();
     let (code, _, stderr) = run_cli(&["robot", "show", p.to_str().unwrap()]);
     assert_eq!(code, 2, "{stderr}");
     assert!(stderr.contains("q_min") && !stderr.contains("panicked"), "{stderr}");
@@ -423,7 +447,9 @@ fn number_expressions_refuse_trailing_garbage() {
     assert!((parse_num_expr(" -pi / 2 ").unwrap() + std::f64::consts::FRAC_PI_2).abs() < 1e-15);
     assert_eq!(parse_num_expr("2*pi").unwrap(), 2.0 * std::f64::consts::PI);
     assert_eq!(parse_num_expr("-1.5e-3").unwrap(), -1.5e-3);
-    for bad in ["90degdeg", "1 2", "pi pi", "inf", "nan", "1e308*10", "1/0", "--", "2*", "deg", "1e", "0x10", "1,5"] {
+    for bad in
+        ["90degdeg", "1 2", "pi pi", "inf", "nan", "1e308*10", "1/0", "--", "2*", "deg", "1e", "0x10", "1,5"]
+    {
         let e = parse_num_expr(bad).unwrap_err();
         assert!(e.contains(bad), "{bad}: {e}");
     }
@@ -465,21 +491,55 @@ fn urdf_numbers_are_checked_and_named() {
     let with_limit = |l: &str| u.replacen(lim, l, 1);
     let with_dyn = |d: &str| u.replacen(dynamics, d, 1);
     let cases: Vec<(String, Vec<&str>)> = vec![
-        (with_limit("<limit lower=\"NaN\" upper=\"1\" velocity=\"2\" effort=\"3\"/>"), vec!["limit.lower", "not finite"]),
-        (with_limit("<limit lower=\"-inf\" upper=\"inf\" velocity=\"2\" effort=\"3\"/>"), vec!["limit.lower", "not finite"]),
-        (with_limit("<limit lower=\"-1e308\" upper=\"1e308\" velocity=\"2\" effort=\"3\"/>"), vec!["limit.lower", "1000"]),
-        (with_limit("<limit lower=\"abc\" upper=\"1\" velocity=\"2\" effort=\"3\"/>"), vec!["limit.lower", "`abc` is not a number"]),
-        (with_limit("<limit lower=\"-1\" upper=\"1\" velocity=\"nan\" effort=\"3\"/>"), vec!["limit.velocity", "not finite"]),
-        (with_limit("<limit lower=\"-1\" upper=\"1\" velocity=\"inf\" effort=\"3\"/>"), vec!["limit.velocity", "not finite"]),
-        (with_limit("<limit lower=\"-1\" upper=\"1\" velocity=\"1e300\" effort=\"3\"/>"), vec!["limit.velocity"]),
-        (with_limit("<limit lower=\"-1\" upper=\"1\" velocity=\"2\" effort=\"nan\"/>"), vec!["limit.effort", "not finite"]),
+        (
+            with_limit("<limit lower=\"NaN\" upper=\"1\" velocity=\"2\" effort=\"3\"/>"),
+            vec!["limit.lower", "not finite"],
+        ),
+        (
+            with_limit("<limit lower=\"-inf\" upper=\"inf\" velocity=\"2\" effort=\"3\"/>"),
+            vec!["limit.lower", "not finite"],
+        ),
+        (
+            with_limit("<limit lower=\"-1e308\" upper=\"1e308\" velocity=\"2\" effort=\"3\"/>"),
+            vec!["limit.lower", "1000"],
+        ),
+        (
+            with_limit("<limit lower=\"abc\" upper=\"1\" velocity=\"2\" effort=\"3\"/>"),
+            vec!["limit.lower", "`abc` is not a number"],
+        ),
+        (
+            with_limit("<limit lower=\"-1\" upper=\"1\" velocity=\"nan\" effort=\"3\"/>"),
+            vec!["limit.velocity", "not finite"],
+        ),
+        (
+            with_limit("<limit lower=\"-1\" upper=\"1\" velocity=\"inf\" effort=\"3\"/>"),
+            vec!["limit.velocity", "not finite"],
+        ),
+        (
+            with_limit("<limit lower=\"-1\" upper=\"1\" velocity=\"1e300\" effort=\"3\"/>"),
+            vec!["limit.velocity"],
+        ),
+        (
+            with_limit("<limit lower=\"-1\" upper=\"1\" velocity=\"2\" effort=\"nan\"/>"),
+            vec!["limit.effort", "not finite"],
+        ),
         (with_dyn("<dynamics damping=\"-1\" friction=\"10.0\"/>"), vec!["dynamics.damping", ">= 0"]),
         (with_dyn("<dynamics damping=\"nan\" friction=\"10.0\"/>"), vec!["dynamics.damping", "not finite"]),
         (with_dyn("<dynamics damping=\"5\" friction=\"inf\"/>"), vec!["dynamics.friction", "not finite"]),
         (with_dyn("<dynamics damping=\"five\" friction=\"1\"/>"), vec!["dynamics.damping", "not a number"]),
         (u.replacen("<mass value=\"7.1\"/>", "<mass value=\"1e300\"/>", 1), vec!["link 'link_1'", "mass"]),
-        (u.replacen("<origin xyz=\"0.0 0.0 0.0\" rpy=\"0.3 -0.7 1.1\"/>", "<origin xyz=\"1e300 0.0 0.0\" rpy=\"0.3 -0.7 1.1\"/>", 1), vec!["shoulder_pan_joint", "origin.xyz"]),
-        (u.replacen("<link name=\"link_2\">", "<link name=\"link_1\"/>\n<link name=\"link_2\">", 1), vec!["duplicate link name 'link_1'"]),
+        (
+            u.replacen(
+                "<origin xyz=\"0.0 0.0 0.0\" rpy=\"0.3 -0.7 1.1\"/>",
+                "<origin xyz=\"1e300 0.0 0.0\" rpy=\"0.3 -0.7 1.1\"/>",
+                1,
+            ),
+            vec!["shoulder_pan_joint", "origin.xyz"],
+        ),
+        (
+            u.replacen("<link name=\"link_2\">", "<link name=\"link_1\"/>\n<link name=\"link_2\">", 1),
+            vec!["duplicate link name 'link_1'"],
+        ),
     ];
     let opts = robot::urdf::UrdfOptions { qdd_max: f64::NAN, ..Default::default() };
     let e = robot::urdf::parse_urdf(&u, "r.urdf", &opts).unwrap_err().to_string();

@@ -71,7 +71,6 @@ struct SceneFile {
     obstacles: Vec<ShapeSpec>,
 }
 
-
 impl Scene {
     /// Parse and validate TOML text; `file` names the source in messages.
     pub fn parse(text: &str, file: &str) -> Result<Scene, RobotError> {
@@ -108,7 +107,8 @@ impl Scene {
                 ));
             }
             let name = o.name.clone().unwrap_or_else(|| format!("obstacle{i}"));
-            limits::check_name(&name).map_err(|r| RobotError::invalid(file, None, &format!("{at}name"), r))?;
+            limits::check_name(&name)
+                .map_err(|r| RobotError::invalid(file, None, &format!("{at}name"), r))?;
             if scene.obstacles.iter().any(|p| p.name == name) {
                 return Err(RobotError::invalid(
                     file,

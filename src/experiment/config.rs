@@ -93,7 +93,10 @@ impl ExperimentConfig {
         crate::robot::limits::check_text(&c.description).map_err(|r| invalid("description".into(), r))?;
         for (k, v) in &c.vars {
             if let Some(ch) = k.chars().chain(v.chars()).find(|ch| ch.is_control()) {
-                return Err(invalid(format!("vars.{}", k.escape_debug()), format!("contains the control character {ch:?}")));
+                return Err(invalid(
+                    format!("vars.{}", k.escape_debug()),
+                    format!("contains the control character {ch:?}"),
+                ));
             }
         }
         if c.jobs.is_empty() {
@@ -124,7 +127,10 @@ impl ExperimentConfig {
                 ));
             }
             if let Some(ch) = j.command.chars().find(|ch| ch.is_control() && !ch.is_whitespace()) {
-                return Err(invalid(format!("jobs[{k}].command"), format!("contains the control character {ch:?}")));
+                return Err(invalid(
+                    format!("jobs[{k}].command"),
+                    format!("contains the control character {ch:?}"),
+                ));
             }
             if !seen.insert(j.name.clone()) {
                 return Err(invalid(format!("jobs[{k}].name"), format!("`{}` is used twice", j.name)));

@@ -4,8 +4,8 @@
 //! [`RobotFile::build`] validates every value and produces the canonical [`Robot`].
 
 use super::error::RobotError;
-use super::model::*;
 use super::limits::{self, Bounds};
+use super::model::*;
 use crate::math::Frame;
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 use serde::Deserialize;
@@ -93,7 +93,11 @@ pub fn parse_num_expr(s: &str) -> Result<f64, String> {
                 n += digits(&mut i);
             }
             if n == 0 {
-                return Err(bad(if first { "expected a number or `pi`" } else { "expected a number or `pi` after an operator" }));
+                return Err(bad(if first {
+                    "expected a number or `pi`"
+                } else {
+                    "expected a number or `pi` after an operator"
+                }));
             }
             if i < b.len() && (b[i] == b'e' || b[i] == b'E') {
                 let mut j = i + 1;
@@ -295,9 +299,7 @@ impl RobotFile {
             ));
         }
         let char_length = match (&self.char_length, self.task) {
-            (Some(l), _) => {
-                l.eval(file, None, "char_length", limits::SIZE)?
-            }
+            (Some(l), _) => l.eval(file, None, "char_length", limits::SIZE)?,
             (None, Task::Pose) => {
                 return Err(RobotError::invalid(
                     file,
@@ -328,9 +330,7 @@ impl RobotFile {
         };
         let smoothing = match &self.coulomb_smoothing {
             None => 0.02,
-            Some(v) => {
-                v.eval(file, None, "coulomb_smoothing", limits::SMOOTHING)?
-            }
+            Some(v) => v.eval(file, None, "coulomb_smoothing", limits::SMOOTHING)?,
         };
         let base = self.base.clone().unwrap_or_default().build(file, "base")?;
         let tool = self.tool.clone().unwrap_or_default().build(file, "tool")?;
@@ -340,9 +340,15 @@ impl RobotFile {
         for (i, js) in self.joints.iter().enumerate() {
             let name = js.name.clone().unwrap_or_else(|| format!("j{}", i + 1));
             let loc = Some((i, name.as_str()));
-            limits::check_name(&name).map_err(|r| RobotError::invalid(file, None, &format!("joints[{i}].name"), r))?;
+            limits::check_name(&name)
+                .map_err(|r| RobotError::invalid(file, None, &format!("joints[{i}].name"), r))?;
             if joints.iter().any(|j: &Joint| j.name == name) {
-                return Err(RobotError::invalid(file, loc, "name", format!("joint name '{name}' is used twice")));
+                return Err(RobotError::invalid(
+                    file,
+                    loc,
+                    "name",
+                    format!("joint name '{name}' is used twice"),
+                ));
             }
             let a = js.a.eval(file, loc, "a", limits::LENGTH)?;
             let alpha = js.alpha.eval(file, loc, "alpha", limits::ANGLE)?;

@@ -249,13 +249,11 @@ impl ShapeSpec {
                             radius,
                         }
                     }
-                    (None, Some(a), Some(b)) => {
-                        ShapeKind::Capsule {
+                    (None, Some(a), Some(b)) => ShapeKind::Capsule {
                         a: vec3(file, at, "a", a, limits::LENGTH)?,
                         b: vec3(file, at, "b", b, limits::LENGTH)?,
                         radius,
-                    }
-                    }
+                    },
                     _ => {
                         return Err(bad(
                             file,
@@ -267,7 +265,8 @@ impl ShapeSpec {
                 }
             }
             "box" => {
-                let h = self.half_extents.as_deref().ok_or_else(|| bad(file, at, "half_extents", "missing"))?;
+                let h =
+                    self.half_extents.as_deref().ok_or_else(|| bad(file, at, "half_extents", "missing"))?;
                 ShapeKind::Box { half_extents: vec3(file, at, "half_extents", h, limits::SIZE)? }
             }
             "cylinder" => ShapeKind::Cylinder {

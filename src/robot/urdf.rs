@@ -133,7 +133,9 @@ fn parse_floats(
     }
     words
         .iter()
-        .map(|w| number(Some(w), bounds).map(|x| x.unwrap_or_default()).map_err(|r| at_err(file, what, key, r)))
+        .map(|w| {
+            number(Some(w), bounds).map(|x| x.unwrap_or_default()).map_err(|r| at_err(file, what, key, r))
+        })
         .collect()
 }
 
@@ -244,22 +246,21 @@ pub fn parse_urdf(text: &str, file: &str, opts: &UrdfOptions) -> Result<Robot, R
         perr(format!("elements nested deeper than {} levels (line {line})", limits::XML_MAX_DEPTH))
     })?;
     let xml_opts = roxmltree::ParsingOptions { allow_dtd: false, nodes_limit: limits::XML_MAX_NODES };
-    let doc = roxmltree::Document::parse_with_options(text, xml_opts)
-        .map_err(|e| match e {
-            roxmltree::Error::NodesLimitReached => {
-                perr(format!("not valid XML: more than {} nodes", limits::XML_MAX_NODES))
+    let doc = roxmltree::Document::parse_with_options(text, xml_opts).map_err(|e| match e {
+        roxmltree::Error::NodesLimitReached => {
+            perr(format!("not valid XML: more than {} nodes", limits::XML_MAX_NODES))
+        }
+        e => {
+            // Most messages carry `row:col`; the others are about the end of the file.
+            let pos = e.pos();
+            let msg = e.to_string();
+            if msg.contains(&pos.to_string()) {
+                perr(format!("not valid XML: {msg}"))
+            } else {
+                perr(format!("not valid XML: {msg} (at the end of the file, line {})", text.lines().count()))
             }
-            e => {
-                // Most messages carry `row:col`; the others are about the end of the file.
-                let pos = e.pos();
-                let msg = e.to_string();
-                if msg.contains(&pos.to_string()) {
-                    perr(format!("not valid XML: {msg}"))
-                } else {
-                    perr(format!("not valid XML: {msg} (at the end of the file, line {})", text.lines().count()))
-                }
-            }
-        })?;
+        }
+    })?;
     let line_of = |n: roxmltree::Node| doc.text_pos_at(n.range().start).row;
     let root = doc.root_element();
     if !root.has_tag_name("robot") {
@@ -273,7 +274,8 @@ pub fn parse_urdf(text: &str, file: &str, opts: &UrdfOptions) -> Result<Robot, R
     limits::check_name(&name).map_err(|r| RobotError::invalid(file, None, "robot name", r))?;
     let mut links: HashMap<String, ULink> = HashMap::new();
     for l in root.children().filter(|c| c.has_tag_name("link")) {
-        let lname = l.attribute("name").ok_or_else(|| perr(format!("a <link> (line {}) has no name", line_of(l))))?;
+        let lname =
+            l.attribute("name").ok_or_else(|| perr(format!("a <link> (line {}) has no name", line_of(l))))?;
         limits::check_name(lname).map_err(|r| RobotError::invalid(file, None, "link name", r))?;
         if links.contains_key(lname) {
             return Err(perr(format!("duplicate link name '{lname}'")));
@@ -308,7 +310,10 @@ pub fn parse_urdf(text: &str, file: &str, opts: &UrdfOptions) -> Result<Robot, R
     let mut joints: Vec<UJoint> = Vec::new();
     let mut joint_names: HashMap<String, usize> = HashMap::new();
     for j in root.children().filter(|c| c.has_tag_name("joint")) {
-        let jname = j.attribute("name").ok_or_else(|| perr(format!("a <joint> (line {}) has no name", line_of(j))))?.to_string();
+        let jname = j
+            .attribute("name")
+            .ok_or_else(|| perr(format!("a <joint> (line {}) has no name", line_of(j))))?
+            .to_string();
         limits::check_name(&jname).map_err(|r| RobotError::invalid(file, None, "joint name", r))?;
         if joint_names.insert(jname.clone(), joints.len()).is_some() {
             return Err(perr(format!("duplicate joint name '{jname}'")));
@@ -333,9 +338,10 @@ pub fn parse_urdf(text: &str, file: &str, opts: &UrdfOptions) -> Result<Robot, R
             }
             None => Vector3::x(), // URDF default axis
         };
-        let limit = j.children().find(|c| c.has_tag_name("limit")).map(|l| {
-            ["lower", "upper", "velocity", "effort"].map(|k| l.attribute(k).map(str::to_string))
-        });
+        let limit = j
+            .children()
+            .find(|c| c.has_tag_name("limit"))
+            .map(|l| ["lower", "upper", "velocity", "effort"].map(|k| l.attribute(k).map(str::to_string)));
         let dyn_ = j.children().find(|c| c.has_tag_name("dynamics"));
         let dynamics = ["damping", "friction"].map(|k| dyn_.and_then(|d| d.attribute(k)).map(str::to_string));
         joints.push(UJoint { name: jname, kind, parent, child, origin, axis, limit, dynamics });
@@ -356,7 +362,10 @@ pub fn parse_urdf(text: &str, file: &str, opts: &UrdfOptions) -> Result<Robot, R
             )));
         }
         if j.parent == j.child {
-            return Err(perr(format!("joint '{}' connects link '{}' to itself (a kinematic loop)", j.name, j.child)));
+            return Err(perr(format!(
+                "joint '{}' connects link '{}' to itself (a kinematic loop)",
+                j.name, j.child
+            )));
         }
         if let Some(&other) = parent_of.get(j.child.as_str()) {
             return Err(perr(format!(

@@ -198,7 +198,9 @@ impl Family {
                     return Err(invalid(&format!("grid[{k}].steps"), "must be >= 1".into()));
                 }
                 for (end, x) in [("from", r.from), ("to", r.to)] {
-                    param_bounds(key).check(x).map_err(|reason| invalid(&format!("grid[{k}].{end}"), reason))?;
+                    param_bounds(key)
+                        .check(x)
+                        .map_err(|reason| invalid(&format!("grid[{k}].{end}"), reason))?;
                 }
                 params.push(r.param.clone());
             }
@@ -239,7 +241,10 @@ impl Family {
             if ff.robots.len() > MAX_FAMILY_SIZE {
                 return Err(invalid(
                     "robots",
-                    format!("{} robots is more than the {MAX_FAMILY_SIZE} a family may have", ff.robots.len()),
+                    format!(
+                        "{} robots is more than the {MAX_FAMILY_SIZE} a family may have",
+                        ff.robots.len()
+                    ),
                 ));
             }
             let params: Vec<String> = ff.robots[0].keys().cloned().collect();
@@ -263,7 +268,8 @@ impl Family {
                 let mut v = Vec::with_capacity(params.len());
                 for p in &params {
                     let (_, key) = parse_param(p, n).expect("checked above");
-                    let x = param_bounds(key).check(m[p]).map_err(|r| invalid(&format!("robots[{k}].{p}"), r))?;
+                    let x =
+                        param_bounds(key).check(m[p]).map_err(|r| invalid(&format!("robots[{k}].{p}"), r))?;
                     v.push(x);
                 }
                 members.push(v);
@@ -369,7 +375,8 @@ steps = 2
     #[test]
     fn grid_size_overflow_is_an_error_not_a_panic_or_a_wrap() {
         for (a, b) in [("4294967296", "4294967296"), ("9223372036854775807", "2"), ("10001", "1000")] {
-            let r = std::panic::catch_unwind(|| Family::parse(&grid2(a, b), "t.toml", std::path::Path::new(".")));
+            let r =
+                std::panic::catch_unwind(|| Family::parse(&grid2(a, b), "t.toml", std::path::Path::new(".")));
             let e = r.expect("no panic").expect_err("refused").to_string();
             assert!(e.contains("steps") && e.contains(&MAX_FAMILY_SIZE.to_string()), "{a} x {b}: {e}");
         }
@@ -378,7 +385,10 @@ steps = 2
             .unwrap_err()
             .to_string();
         assert!(e.contains("steps"), "{e}");
-        assert_eq!(Family::parse(&grid2("100", "100"), "t.toml", std::path::Path::new(".")).unwrap().len(), 10_000);
+        assert_eq!(
+            Family::parse(&grid2("100", "100"), "t.toml", std::path::Path::new(".")).unwrap().len(),
+            10_000
+        );
     }
 
     /// 15.10 and 15.18: range ends and listed values are finite and physically sensible, and
@@ -393,7 +403,11 @@ steps = 2
             (grid("nan", "1.0"), "grid[0].from"),
             (grid("0.0", "1e200"), "grid[0].to"),
             ("name = \"t\"\nbase = \"orth3r\"\n[[robots]]\na2 = 1e200\n".to_string(), "robots[0].a2"),
-            ("name = \"t\"\nbase = \"orth3r\"\n[[robots]]\nalpha2 = 1.0\n[[robots]]\nalpha2 = -1e300\n".to_string(), "robots[1].alpha2"),
+            (
+                "name = \"t\"\nbase = \"orth3r\"\n[[robots]]\nalpha2 = 1.0\n[[robots]]\nalpha2 = -1e300\n"
+                    .to_string(),
+                "robots[1].alpha2",
+            ),
         ];
         for (text, field) in cases {
             let e = Family::parse(&text, "t.toml", std::path::Path::new(".")).unwrap_err().to_string();
