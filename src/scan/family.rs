@@ -267,10 +267,12 @@ impl Family {
                 }
                 let mut v = Vec::with_capacity(params.len());
                 for p in &params {
-                    let (_, key) = parse_param(p, n).expect("checked above");
-                    let x =
-                        param_bounds(key).check(m[p]).map_err(|r| invalid(&format!("robots[{k}].{p}"), r))?;
-                    v.push(x);
+                    // Non-finite values are refused here; finite ones outside the physical
+                    // range make that member an error row of the sweep (see `robot`).
+                    if !m[p].is_finite() {
+                        return Err(invalid(&format!("robots[{k}].{p}"), format!("{} is not finite", m[p])));
+                    }
+                    v.push(m[p]);
                 }
                 members.push(v);
             }
@@ -301,6 +303,15 @@ impl Family {
         let n = f.joints.len();
         for (p, &v) in self.params.iter().zip(&self.members[idx]) {
             let (j, key) = parse_param(p, n).expect("validated on load");
+            // The same range check as the robot file's own field, named after the parameter.
+            param_bounds(key).check(v).map_err(|r| {
+                robot::RobotError::from(crate::files::FileError::invalid_at(
+                    &self.source,
+                    format!("member {idx}: "),
+                    p,
+                    r,
+                ))
+            })?;
             let num = robot::file::Num::Value(v);
             match key {
                 "a" => f.joints[j].a = num,
@@ -392,7 +403,8 @@ steps = 2
     }
 
     /// 15.10 and 15.18: range ends and listed values are finite and physically sensible, and
-    /// the error names the end that is wrong (`to = inf` was blamed on `from`).
+    /// the error names the end that is wrong (`to = inf` was blamed on `from`). A listed member
+    /// outside the range is that member's error (a sweep's error row), naming the parameter.
     #[test]
     fn family_values_are_in_range_and_named() {
         let grid = |from: &str, to: &str| {
@@ -402,16 +414,18 @@ steps = 2
             (grid("0.0", "inf"), "grid[0].to"),
             (grid("nan", "1.0"), "grid[0].from"),
             (grid("0.0", "1e200"), "grid[0].to"),
-            ("name = \"t\"\nbase = \"orth3r\"\n[[robots]]\na2 = 1e200\n".to_string(), "robots[0].a2"),
-            (
-                "name = \"t\"\nbase = \"orth3r\"\n[[robots]]\nalpha2 = 1.0\n[[robots]]\nalpha2 = -1e300\n"
-                    .to_string(),
-                "robots[1].alpha2",
-            ),
+            ("name = \"t\"\nbase = \"orth3r\"\n[[robots]]\na2 = nan\n".to_string(), "robots[0].a2"),
         ];
         for (text, field) in cases {
             let e = Family::parse(&text, "t.toml", std::path::Path::new(".")).unwrap_err().to_string();
             assert!(e.contains(&format!("`{field}`")), "{field}: {e}");
         }
+        // Finite values outside the range: the family loads, the member is an error naming
+        // the parameter (a sweep writes it as an error row), its neighbours build.
+        let text = "name = \"t\"\nbase = \"orth3r\"\n[[robots]]\nalpha2 = 1.0\n[[robots]]\nalpha2 = -1e300\n";
+        let f = Family::parse(text, "t.toml", std::path::Path::new(".")).unwrap();
+        assert!(f.robot(0).is_ok());
+        let e = f.robot(1).unwrap_err().to_string();
+        assert!(e.contains("member 1: field `alpha2`") && e.contains("[-1000, 1000] rad"), "{e}");
     }
 }
