@@ -82,8 +82,18 @@ fn check_solutions(r: &Robot, t: &Target, sols: &[IkSolution]) {
     }
     for i in 0..sols.len() {
         for j in 0..i {
+            // Closer than DEDUPE only as the two resolved roots of a near double root, which lie
+            // on both sides of the fold (opposite det J signs, issue 16.2).
             let d = torus_distance(&sols[i].q, &sols[j].q);
-            assert!(d > DEDUPE, "{}: duplicate solutions {:?} / {:?}", r.name, sols[i].q, sols[j].q);
+            let fold_pair =
+                sols[i].sign * sols[j].sign < 0 && sols[i].multiplicity == 1 && sols[j].multiplicity == 1;
+            assert!(
+                d > DEDUPE || fold_pair,
+                "{}: duplicate solutions {:?} / {:?}",
+                r.name,
+                sols[i].q,
+                sols[j].q
+            );
         }
     }
 }

@@ -44,7 +44,8 @@ pub struct IkArgs {
     #[arg(long)]
     pub no_copies: bool,
     /// Machine-readable output: `{robot, target, solutions: [{q, det_j, sign, mu, residual,
-    /// copies_of, within_limits}], reason}` (angles in rad).
+    /// copies_of, within_limits, multiplicity}], reason}` (angles in rad; multiplicity 1 for a
+    /// simple root, 2 or 3 for a double or triple root reported once).
     #[arg(long)]
     pub json: bool,
 }
@@ -164,7 +165,7 @@ pub fn ik(a: IkArgs) -> Result<ExitCode> {
     }
     let unit = if a.deg { "deg" } else { "rad" };
     println!(
-        "{:>4} {:>7} {:>6}  {:<w$} {:>13} {:>4} {:>11} {:>9}",
+        "{:>4} {:>7} {:>6}  {:<w$} {:>13} {:>4} {:>11} {:>9} {:>4}",
         "#",
         "copy of",
         "limits",
@@ -173,13 +174,14 @@ pub fn ik(a: IkArgs) -> Result<ExitCode> {
         "sign",
         "mu",
         "residual",
+        "mult",
         w = 10 * r.dof() + 2
     );
     for (i, s) in sols.iter().enumerate() {
         let q: Vec<f64> = if a.deg { s.q.iter().map(|x| x.to_degrees()).collect() } else { s.q.clone() };
         let copy = s.copies_of.map(|k| k.to_string()).unwrap_or_else(|| "-".into());
         println!(
-            "{:>4} {:>7} {:>6}  {:<w$} {:>13.6e} {:>4} {:>11.4e} {:>9.1e}",
+            "{:>4} {:>7} {:>6}  {:<w$} {:>13.6e} {:>4} {:>11.4e} {:>9.1e} {:>4}",
             i,
             copy,
             if s.within_limits { "in" } else { "out" },
@@ -188,6 +190,7 @@ pub fn ik(a: IkArgs) -> Result<ExitCode> {
             s.sign,
             s.mu,
             s.residual,
+            s.multiplicity,
             w = 10 * r.dof() + 2
         );
     }

@@ -256,6 +256,10 @@ pub struct IkSolution {
     pub copies_of: Option<usize>,
     /// Whether `q` lies inside the robot's joint limits.
     pub within_limits: bool,
+    /// Multiplicity of the root: 1 for a simple (isolated, Newton-quadratic) solution; 2 (3,
+    /// at a cusp) for a double (triple) root whose roots double precision cannot tell apart,
+    /// reported once (3R: [`three_r::ThreeRSolutions::multiplicity`]). The 6R solver reports 1.
+    pub multiplicity: u8,
 }
 
 impl IkSolution {
@@ -281,6 +285,7 @@ impl IkSolution {
             mu: ev.mu,
             copies_of: None,
             within_limits,
+            multiplicity: 1,
             q,
         }
     }
@@ -364,7 +369,10 @@ pub fn solve(robot: &Robot, target: &Target, settings: &IkSettings) -> Result<Ik
     settings.validate()?;
     check_target(robot, target)?;
     let mut reason = None;
-    let raw: Vec<Vec<f64>> = match (robot.task, robot.dof(), target) {
+    // The 3R solver returns each root once: two resolved roots of a near double root can be
+    // closer than `tol_dedupe` (with opposite det J signs) and are not merged here.
+    let dedupe = robot.dof() != 3;
+    let raw: Vec<(Vec<f64>, u8)> = match (robot.task, robot.dof(), target) {
         (Task::Position, 3, Target::Position(p)) => {
             let s = three_r::solve_3r(robot, p, settings);
             reason = match s.note {
@@ -374,10 +382,10 @@ pub fn solve(robot: &Robot, target: &Target, settings: &IkSettings) -> Result<Ik
                 }
                 Some(three_r::Note::SelfMotion(m)) => Some(format!("self-motion: {m}")),
             };
-            s.q.iter().map(|q| q.to_vec()).collect()
+            s.q.iter().zip(&s.multiplicity).map(|(q, &m)| (q.to_vec(), m)).collect()
         }
         (Task::Pose, 6, Target::Pose(f)) => {
-            solve_6r(robot, f, settings).into_iter().map(|q| q.to_vec()).collect()
+            solve_6r(robot, f, settings).into_iter().map(|q| (q.to_vec(), 1)).collect()
         }
         _ => {
             return Err(IkError::Unsupported {
@@ -388,12 +396,12 @@ pub fn solve(robot: &Robot, target: &Target, settings: &IkSettings) -> Result<Ik
         }
     };
     let mut sols: Vec<IkSolution> = Vec::with_capacity(raw.len());
-    for mut q in raw {
+    for (mut q, multiplicity) in raw {
         q.iter_mut().for_each(|x| *x = wrap_to_pi(*x));
-        if sols.iter().any(|s| torus_distance(&s.q, &q) <= settings.tol_dedupe) {
+        if dedupe && sols.iter().any(|s| torus_distance(&s.q, &q) <= settings.tol_dedupe) {
             continue;
         }
-        let s = IkSolution::new(robot, target, q);
+        let s = IkSolution { multiplicity, ..IkSolution::new(robot, target, q) };
         if s.residual <= settings.tol_residual {
             sols.push(s);
         }
@@ -770,6 +778,7 @@ mod tests {
             mu: 1.0,
             copies_of: None,
             within_limits: false,
+            multiplicity: 1,
         };
         let all = with_copies(&r, std::slice::from_ref(&sol));
         assert_eq!(all.len(), 2);

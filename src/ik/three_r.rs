@@ -1096,7 +1096,7 @@ mod tests {
                 let ctx = format!("robot {:?}, q {q:?}, solutions {:?}", r.dh, sols.q);
                 let total: usize = sols.multiplicity.iter().map(|&m| m as usize).sum();
                 assert_eq!(sols.multiplicity.len(), sols.q.len());
-                assert!(total <= 4 && total % 2 == 0, "{:?} {ctx}", sols.multiplicity);
+                assert!(total <= 4 && total.is_multiple_of(2), "{:?} {ctx}", sols.multiplicity);
                 multiple += sols.multiplicity.iter().filter(|&&m| m > 1).count();
                 let fold = 1e-5 * r_scale(&r).powi(3);
                 // Distance from `x` to the nearest solution, and whether that one is a multiple
