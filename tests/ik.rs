@@ -946,3 +946,34 @@ fn ik_entry_points_check_configuration_sizes() {
     let msg = e.downcast_ref::<String>().cloned().unwrap_or_default();
     assert!(msg.contains("3 values") && msg.contains("6 joints"), "{msg}");
 }
+
+/// Issue 16.2b: singular 6R poses with a positive-dimensional solution set report it (joints,
+/// relation, `continuum` in the result) with the original configuration on it; the UR home pose
+/// is never `unreachable`.
+#[test]
+fn continuum_at_singular_6r_poses() {
+    let s = settings();
+    for (name, q, relation) in [
+        ("jaco2s6", vec![0.3, 3.0, 1.5, 0.6, PI, 0.7], "q4 + q6"),
+        ("crx10ial", vec![0.0, 0.0, -PI / 2.0, 0.0, 0.0, 0.0], "q1 + q4"),
+    ] {
+        let r = bundled(name).unwrap();
+        let t = Target::Pose(kinematics::fk(&r, &q));
+        let res = ik::solve(&r, &t, &s).unwrap();
+        assert!(res.reason.as_deref().unwrap_or("").starts_with("continuum"), "{name}: {:?}", res.reason);
+        let c = res
+            .continuum
+            .iter()
+            .find(|c| c.contains(&q))
+            .unwrap_or_else(|| panic!("{name}: {:?}", res.continuum));
+        assert!(c.relation.as_deref().unwrap_or("").starts_with(relation), "{name}: {:?}", c.relation);
+        // No isolated solution lies on a reported component.
+        assert!(res.solutions.iter().all(|x| !res.continuum.iter().any(|c| c.contains(&x.q))), "{name}");
+    }
+    let r = bundled("ur10").unwrap();
+    let q = [0.0, -PI / 2.0, 0.0, -PI / 2.0, 0.0, 0.0];
+    let t = Target::Pose(kinematics::fk(&r, &q));
+    let res = ik::solve(&r, &t, &s).unwrap();
+    assert!(!res.solutions.is_empty() || !res.continuum.is_empty(), "ur10 home: {:?}", res.reason);
+    assert!(!res.reason.as_deref().unwrap_or("").starts_with("unreachable"), "{:?}", res.reason);
+}

@@ -146,6 +146,7 @@ pub fn ik(a: IkArgs) -> Result<ExitCode> {
             "count": res.solutions.len(),
             "solutions": sols,
             "reason": res.reason,
+            "continuum": res.continuum,
         }))?;
         return Ok(ExitCode::SUCCESS);
     }
@@ -159,6 +160,14 @@ pub fn ik(a: IkArgs) -> Result<ExitCode> {
     println!("{} solutions (distinct mod 2 pi) for robot `{}`", res.solutions.len(), r.name);
     if let Some(reason) = &res.reason {
         println!("note: {reason}");
+    }
+    for (k, cm) in res.continuum.iter().enumerate() {
+        println!(
+            "continuum {k}: joints {:?} move{}; through q = {}",
+            cm.joints,
+            cm.relation.as_ref().map(|r| format!(", {r}")).unwrap_or_default(),
+            fmt_list(&cm.q, 5)
+        );
     }
     if sols.is_empty() {
         return Ok(ExitCode::SUCCESS);

@@ -15,6 +15,7 @@
 //! - [`with_copies`]: the joint-limit copies `q + 2 pi k` of those solutions (paper Sec. II-B).
 //! - [`candidates_q0`], [`candidate_pairs`]: the candidate sets of paper eqs. (2) and (3).
 
+pub mod continuum;
 pub mod general6r;
 pub mod newton;
 pub mod three_r;
@@ -308,8 +309,12 @@ pub struct IkResult {
     /// sorted lexicographically by `q`, each with residual at most [`IkSettings::tol_residual`].
     pub solutions: Vec<IkSolution>,
     /// Why the list is empty (`unreachable: ...`), or that a joint is free and the target has
-    /// infinitely many solutions (`self-motion: ...`, the list then holds representatives).
+    /// infinitely many solutions (`self-motion: ...`, the list then holds representatives), or
+    /// that the 6R target has a positive-dimensional component (`continuum: ...`).
     pub reason: Option<String>,
+    /// Positive-dimensional components of the solution set (6R pose targets); `solutions`
+    /// then holds only the isolated solutions beside them.
+    pub continuum: Vec<continuum::Continuum>,
 }
 
 fn task_name(t: Task) -> &'static str {
@@ -413,10 +418,51 @@ pub fn solve(robot: &Robot, target: &Target, settings: &IkSettings) -> Result<Ik
             .find(|o| o.is_ne())
             .unwrap_or(std::cmp::Ordering::Equal)
     });
+    // A 6R pose whose elimination degenerates (no solution, more than 16) or with a singular
+    // solution is checked for positive-dimensional components; their samples are not isolated
+    // solutions.
+    let mut continua = Vec::new();
+    if let (Task::Pose, 6) = (robot.task, robot.dof()) {
+        if sols.is_empty() || sols.len() > 16 || sols.iter().any(|s| continuum::is_singular(robot, &s.q)) {
+            let seeds: Vec<Vec<f64>> = sols.iter().map(|s| s.q.clone()).collect();
+            let (found, reference) = continuum::find_continua(robot, target, &seeds, settings);
+            continua = found;
+            sols.retain(|s| !continua.iter().any(|c| c.contains(&s.q)));
+            if sols.is_empty() && continua.is_empty() && !reference.is_empty() {
+                // The elimination degenerated at a singular pose and no component was verified:
+                // the multi-start Newton solutions, labelled as such (maybe incomplete).
+                for q in reference {
+                    let s = IkSolution::new(robot, target, q);
+                    if s.residual <= settings.tol_residual {
+                        sols.push(s);
+                    }
+                }
+                if !sols.is_empty() {
+                    reason = Some(format!(
+                        "singular pose: the 6R elimination degenerated; {} solution(s) found by multi-start \
+                         Newton (48 starts), possibly incomplete",
+                        sols.len()
+                    ));
+                }
+            }
+            if !continua.is_empty() {
+                let what: Vec<String> = continua
+                    .iter()
+                    .map(|c| c.relation.clone().unwrap_or_else(|| format!("joints {:?} move", c.joints)))
+                    .collect();
+                reason = Some(format!(
+                    "continuum: {} positive-dimensional component(s) of solutions ({}), {} isolated solution(s) beside",
+                    continua.len(),
+                    what.join("; "),
+                    sols.len()
+                ));
+            }
+        }
+    }
     if sols.is_empty() && reason.is_none() {
         reason = Some("unreachable: no solution with residual within tolerance".to_string());
     }
-    Ok(IkResult { solutions: sols, reason })
+    Ok(IkResult { solutions: sols, reason, continuum: continua })
 }
 
 /// The 6R dispatch.

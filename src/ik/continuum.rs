@@ -1,0 +1,166 @@
+//! Positive-dimensional components (self-motion) of the solution set of a 6R pose target.
+//!
+//! # Method
+//! At a configuration `q` solving the target, a rank-deficient Jacobian (`sigma_min <=
+//! RANK_TOL sigma_max`) has a null direction `n`. The component through `q` is
+//! positive-dimensional when moving along `n` by [`STEP`] rad and re-polishing on the full pose
+//! equations gives a point that still solves the target, has moved along `n` (not back to `q`)
+//! and is rank-deficient there too. The moving joints are those with `|n_k| > 0.05`; two moving
+//! joints with `n_i = -n_j` (resp. `n_i = n_j`) give the relation `q_i + q_j = c` (resp.
+//! `q_i - q_j = c`), e.g. aligned wrist axes.
+
+use super::{newton, IkSettings, Target};
+use crate::kinematics;
+use crate::math::wrap_to_pi;
+use crate::robot::Robot;
+use serde::Serialize;
+
+/// `sigma_min / sigma_max` below this is a rank-deficient Jacobian.
+const RANK_TOL: f64 = 1e-10;
+/// Step (rad) along the null direction used to verify a component.
+pub const STEP: f64 = 0.01;
+/// A joint moves along a component when its null-direction entry exceeds this.
+const MOVING: f64 = 0.05;
+/// Joint-value tolerance (rad) of [`Continuum::contains`].
+const CONTAINS_TOL: f64 = 1e-5;
+
+/// A one-parameter family of solutions through a configuration.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Continuum {
+    /// A configuration on the component (rad, wrapped).
+    pub q: Vec<f64>,
+    /// Unit tangent of the component at `q` (joint space).
+    pub direction: Vec<f64>,
+    /// Joints (1-based) that move along the component.
+    pub joints: Vec<usize>,
+    /// The relation the moving joints keep, e.g. `q4 + q6 = 0.700000`, when the component is a
+    /// line in two joints; `None` otherwise.
+    pub relation: Option<String>,
+    /// `(i, j, sum, c)` (0-based joints): `q_i + q_j = c` when `sum`, else `q_i - q_j = c`.
+    #[serde(skip)]
+    line: Option<(usize, usize, bool, f64)>,
+}
+
+impl Continuum {
+    /// Whether `q` (rad) lies on this component: the fixed joints equal those of [`Self::q`]
+    /// (mod 2 pi) and, for a two-joint line, the relation holds.
+    pub fn contains(&self, q: &[f64]) -> bool {
+        let moving = |k: usize| self.joints.contains(&(k + 1));
+        let fixed_ok =
+            (0..q.len()).filter(|&k| !moving(k)).all(|k| wrap_to_pi(q[k] - self.q[k]).abs() <= CONTAINS_TOL);
+        fixed_ok
+            && match self.line {
+                Some((i, j, sum, c)) => {
+                    let v = if sum { q[i] + q[j] } else { q[i] - q[j] };
+                    wrap_to_pi(v - c).abs() <= CONTAINS_TOL
+                }
+                None => true,
+            }
+    }
+}
+
+/// The null directions of the Jacobian at `q` (right singular vectors with `sigma <= RANK_TOL
+/// sigma_max`); empty when it has full rank.
+fn null_directions(robot: &Robot, q: &[f64]) -> Vec<Vec<f64>> {
+    let svd = kinematics::jacobian(robot, q).svd(false, true);
+    let s = &svd.singular_values;
+    let Some(vt) = svd.v_t else { return Vec::new() };
+    let mut out: Vec<Vec<f64>> = (0..s.len())
+        .filter(|&k| s[k] <= RANK_TOL * s.max())
+        .map(|k| vt.row(k).iter().copied().collect())
+        .collect();
+    if out.len() > 1 {
+        // Sums and differences of pairs of null vectors.
+        let base = out.clone();
+        for a in 0..base.len() {
+            for b in a + 1..base.len() {
+                for sg in [1.0, -1.0] {
+                    let v: Vec<f64> =
+                        base[a].iter().zip(&base[b]).map(|(x, y)| (x + sg * y) * 0.5f64.sqrt()).collect();
+                    out.push(v);
+                }
+            }
+        }
+        // A null space of dimension > 1 mixes the directions: also try the two-joint directions
+        // (e_i +- e_j) / sqrt 2 inside it (aligned axes turning against each other).
+        let jm = kinematics::jacobian(robot, q);
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        for i in 0..q.len() {
+            for j in i + 1..q.len() {
+                for sg in [1.0, -1.0] {
+                    let mut v = nalgebra::Vector6::zeros();
+                    v[i] = h;
+                    v[j] = sg * h;
+                    if (jm * v).norm() <= RANK_TOL * s.max() {
+                        out.insert(0, v.iter().copied().collect());
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The positive-dimensional component through the solution `q` (rad) of `target`, if any.
+pub fn continuum_at(robot: &Robot, target: &Target, q: &[f64], settings: &IkSettings) -> Option<Continuum> {
+    for n in null_directions(robot, q) {
+        for sgn in [1.0, -1.0] {
+            let mut q2: Vec<f64> = q.iter().zip(&n).map(|(a, b)| a + sgn * STEP * b).collect();
+            if newton::polish(robot, target, &mut q2, settings).is_none() {
+                continue;
+            }
+            let d: Vec<f64> = q2.iter().zip(q).map(|(a, b)| wrap_to_pi(a - b)).collect();
+            let len = d.iter().map(|x| x * x).sum::<f64>().sqrt();
+            let along = d.iter().zip(&n).map(|(a, b)| a * b).sum::<f64>().abs();
+            if len < 0.5 * STEP || along < 0.99 * len || null_directions(robot, &q2).is_empty() {
+                continue;
+            }
+            let joints: Vec<usize> = (0..n.len()).filter(|&k| n[k].abs() > MOVING).map(|k| k + 1).collect();
+            let mut line = None;
+            let mut relation = None;
+            if let [i, j] = joints[..] {
+                let (i, j) = (i - 1, j - 1);
+                if (n[i].abs() - n[j].abs()).abs() <= 1e-3 {
+                    let sum = n[i] * n[j] < 0.0;
+                    let c = wrap_to_pi(if sum { q[i] + q[j] } else { q[i] - q[j] });
+                    relation =
+                        Some(format!("q{} {} q{} = {c:.6}", i + 1, if sum { "+" } else { "-" }, j + 1));
+                    line = Some((i, j, sum, c));
+                }
+            }
+            let qw: Vec<f64> = q.iter().map(|x| wrap_to_pi(*x)).collect();
+            return Some(Continuum { q: qw, direction: n, joints, relation, line });
+        }
+    }
+    None
+}
+
+/// Every positive-dimensional component found through `seeds` (solutions of `target`, rad) and
+/// through the multi-start Newton solutions of `target` ([`newton::reference_solutions`], 48
+/// starts, fixed seed), deduplicated; also returns those multi-start solutions.
+pub fn find_continua(
+    robot: &Robot,
+    target: &Target,
+    seeds: &[Vec<f64>],
+    settings: &IkSettings,
+) -> (Vec<Continuum>, Vec<Vec<f64>>) {
+    let mut out: Vec<Continuum> = Vec::new();
+    let reference = newton::reference_solutions(robot, target, 48, 0x16b, settings.tol_dedupe);
+    for q in seeds.iter().chain(&reference) {
+        if out.iter().any(|c| c.contains(q)) {
+            continue;
+        }
+        if newton::residual(robot, target, q) > settings.tol_residual {
+            continue;
+        }
+        if let Some(c) = continuum_at(robot, target, q, settings) {
+            out.push(c);
+        }
+    }
+    (out, reference)
+}
+
+/// Whether `q` is rank-deficient (see [`continuum_at`]).
+pub fn is_singular(robot: &Robot, q: &[f64]) -> bool {
+    !null_directions(robot, q).is_empty()
+}
