@@ -976,4 +976,11 @@ fn continuum_at_singular_6r_poses() {
     let res = ik::solve(&r, &t, &s).unwrap();
     assert!(!res.solutions.is_empty() || !res.continuum.is_empty(), "ur10 home: {:?}", res.reason);
     assert!(!res.reason.as_deref().unwrap_or("").starts_with("unreachable"), "{:?}", res.reason);
+    // The multi-start points at this degenerate root are one solution, not samples.
+    assert!(nearest(&res.solutions, &q) < 1e-4 || res.continuum.iter().any(|c| c.contains(&q)), "{res:?}");
+    for i in 0..res.solutions.len() {
+        for j in 0..i {
+            assert!(torus_distance(&res.solutions[i].q, &res.solutions[j].q) > 1e-3, "{res:?}");
+        }
+    }
 }

@@ -431,16 +431,25 @@ pub fn solve(robot: &Robot, target: &Target, settings: &IkSettings) -> Result<Ik
             if sols.is_empty() && continua.is_empty() && !reference.is_empty() {
                 // The elimination degenerated at a singular pose and no component was verified:
                 // the multi-start Newton solutions, labelled as such (maybe incomplete).
+                // Newton points within 1e-3 rad of each other converged, slowly, to one multiple
+                // root: it is reported once (lowest residual), with multiplicity 2 (at least).
                 for q in reference {
                     let s = IkSolution::new(robot, target, q);
-                    if s.residual <= settings.tol_residual {
-                        sols.push(s);
+                    if s.residual > settings.tol_residual {
+                        continue;
+                    }
+                    match sols.iter().position(|o| torus_distance(&o.q, &s.q) <= 1e-3) {
+                        Some(i) => {
+                            let keep = if s.residual < sols[i].residual { s } else { sols[i].clone() };
+                            sols[i] = IkSolution { multiplicity: 2, ..keep };
+                        }
+                        None => sols.push(s),
                     }
                 }
                 if !sols.is_empty() {
                     reason = Some(format!(
                         "singular pose: the 6R elimination degenerated; {} solution(s) found by multi-start \
-                         Newton (48 starts), possibly incomplete",
+                         Newton (48 starts, multiplicity 2 where several runs met), possibly incomplete",
                         sols.len()
                     ));
                 }
