@@ -430,6 +430,10 @@ fn bad_option_values_name_their_option() {
         (&["sweep", fam, "--shard", "-1/2"], "shard `-1/2`"),
         (&["plan", "pair", "nonorth3r", "--q0", "1,2", "--qT", "1,2,3"], "--q0"),
         (&["plan", "pair", "nonorth3r", "--q0", "1,2,3", "--qT", "1,2"], "--qT"),
+        // Strict numbers (issue 15.17): trailing text is refused, not read as something else.
+        (&["fk", "orth3r", "--q", "90degdeg,0,0"], "`90degdeg`"),
+        (&["fk", "orth3r", "--q", "9 0,0,0"], "`9 0`"),
+        (&["fk", "orth3r", "--q", "inf,0,0"], "`inf`"),
     ];
     for (args, name) in cases {
         let (c, _, e) = run_cli(args);

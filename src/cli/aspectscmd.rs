@@ -201,8 +201,7 @@ fn parse_slice(s: &str, robot: &Robot) -> Result<Vec<(usize, f64)>> {
             .and_then(|d| d.parse().ok())
             .filter(|&j: &usize| j >= 1 && j <= robot.dof())
             .with_context(|| format!("--slice: `{name}` is not a joint q1..q{}", robot.dof()))?;
-        let v =
-            cuspidal::math::parse_expr(val).with_context(|| format!("--slice: `{val}` is not a number"))?;
+        let v = cuspidal::math::parse_number(val).map_err(|why| anyhow::anyhow!("--slice: {why}"))?;
         out.push((j - 1, v));
     }
     Ok(out)

@@ -8,8 +8,9 @@ use cuspidal::robot::{self, Robot};
 pub fn parse_list(s: &str, what: &str, deg: bool) -> Result<Vec<f64>> {
     let mut out = Vec::new();
     for (k, tok) in s.split(',').enumerate() {
-        let v = cuspidal::math::parse_expr(tok)
-            .with_context(|| format!("{what}: entry {} (`{}`) is not a finite number", k + 1, tok.trim()))?;
+        let v = cuspidal::math::parse_number(tok).map_err(|why| {
+            anyhow::anyhow!("{what}: entry {} (`{}`) is not a finite number ({why})", k + 1, tok.trim())
+        })?;
         out.push(if deg { v.to_radians() } else { v });
     }
     Ok(out)

@@ -185,7 +185,8 @@ pub fn det6(m: &Matrix6<f64>) -> f64 {
                 p = r;
             }
         }
-        if best == 0.0 {
+        if best < f64::MIN_POSITIVE {
+            // Zero or subnormal: 1 / pivot would overflow and 0 * inf give NaN; singular.
             return 0.0;
         }
         if p != k {

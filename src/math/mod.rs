@@ -168,62 +168,103 @@ pub fn torus_distance(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| angle_distance(*x, *y)).fold(0.0, f64::max)
 }
 
-/// Parse an angle or length expression used in robot files: a number, `pi`, and products or
-/// quotients with numbers, e.g. `"-pi/2"`, `"2*pi"`, `"0.5*pi"`, `"90deg"`, `"-1.5"`.
-pub fn parse_expr(s: &str) -> Option<f64> {
-    let t = s.trim().replace(' ', "");
-    if t.is_empty() {
-        return None;
-    }
-    if let Some(deg) = t.strip_suffix("deg") {
-        return parse_expr(deg).map(f64::to_radians);
-    }
-    let (sign, body) = match t.strip_prefix('-') {
-        Some(rest) => (-1.0, rest.to_string()),
-        None => (1.0, t.trim_start_matches('+').to_string()),
+/// Read a number expression (robot, scene and family files, command-line numbers): an optional sign, then numbers
+/// and `pi` joined by `*` and `/`, then an optional `deg` suffix (the whole value is in degrees):
+/// `"-pi/2"`, `"2*pi"`, `"0.5 * pi"`, `"90deg"`, `"-1.5e-3"`. Anything else is refused with the
+/// reason, in particular trailing text (`"90degdeg"`, `"1 2"`), `inf`, `nan`, and results that
+/// overflow (`"1e308*10"`) or divide by zero.
+pub fn parse_number(s: &str) -> Result<f64, String> {
+    let bad = |why: &str| format!("cannot read `{s}` as a number: {why}");
+    let t = s.trim();
+    let (body, deg) = match t.strip_suffix("deg") {
+        Some(b) => (b.trim_end(), true),
+        None => (t, false),
     };
-    // Split into factors separated by * and /, keeping the operators.
-    let mut value = 1.0;
+    if body.is_empty() {
+        return Err(bad("no number"));
+    }
+    let mut value = 1.0f64;
     let mut op = '*';
-    let mut token = String::new();
-    let apply = |value: &mut f64, op: char, token: &str| -> Option<()> {
-        let v = if token == "pi" {
-            PI
+    let mut rest = body;
+    let mut first = true;
+    loop {
+        rest = rest.trim_start();
+        // An optional sign on each factor.
+        let mut sign = 1.0;
+        if let Some(r) = rest.strip_prefix('-') {
+            sign = -1.0;
+            rest = r.trim_start();
+        } else if let Some(r) = rest.strip_prefix('+') {
+            rest = r.trim_start();
+        }
+        let (factor, len) = if rest.starts_with("pi") {
+            (std::f64::consts::PI, 2)
         } else {
-            let x: f64 = token.parse().ok()?;
-            if !x.is_finite() {
-                return None;
+            let b = rest.as_bytes();
+            let mut i = 0;
+            let digits = |i: &mut usize| {
+                let s = *i;
+                while *i < b.len() && b[*i].is_ascii_digit() {
+                    *i += 1;
+                }
+                *i - s
+            };
+            let mut n = digits(&mut i);
+            if i < b.len() && b[i] == b'.' {
+                i += 1;
+                n += digits(&mut i);
             }
-            x
+            if n == 0 {
+                return Err(bad(if first {
+                    "expected a number or `pi`"
+                } else {
+                    "expected a number or `pi` after an operator"
+                }));
+            }
+            if i < b.len() && (b[i] == b'e' || b[i] == b'E') {
+                let mut j = i + 1;
+                if j < b.len() && (b[j] == b'+' || b[j] == b'-') {
+                    j += 1;
+                }
+                if digits(&mut j) == 0 {
+                    return Err(bad("incomplete exponent"));
+                }
+                i = j;
+            }
+            let x: f64 = rest[..i].parse().map_err(|_| bad("not a number"))?;
+            (x, i)
         };
+        first = false;
+        let f = sign * factor;
         match op {
-            '*' => *value *= v,
-            '/' => *value /= v,
-            _ => return None,
-        }
-        Some(())
-    };
-    for ch in body.chars() {
-        if ch == '*' || ch == '/' {
-            if token.is_empty() {
-                return None;
+            '*' => value *= f,
+            _ => {
+                if f == 0.0 {
+                    return Err(bad("division by zero"));
+                }
+                value /= f
             }
-            apply(&mut value, op, &token)?;
-            token.clear();
-            op = ch;
-        } else {
-            token.push(ch);
+        }
+        rest = rest[len..].trim_start();
+        match rest.chars().next() {
+            None => break,
+            Some(c @ ('*' | '/')) => {
+                op = c;
+                rest = &rest[1..];
+            }
+            Some(_) => return Err(bad(&format!("unexpected `{rest}`"))),
         }
     }
-    if token.is_empty() {
-        return None;
+    let v = if deg { value.to_radians() } else { value };
+    if !v.is_finite() {
+        return Err(bad("the value overflows"));
     }
-    apply(&mut value, op, &token)?;
-    if value.is_finite() {
-        Some(sign * value)
-    } else {
-        None
-    }
+    Ok(v)
+}
+
+/// [`parse_number`] without the reason: `None` for anything it refuses.
+pub fn parse_expr(s: &str) -> Option<f64> {
+    parse_number(s).ok()
 }
 
 /// Central finite difference of a scalar function along coordinate `i` with step `h`.
