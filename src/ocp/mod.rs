@@ -11,10 +11,14 @@
 //!
 //! [`solve_pair`] runs the whole chain and reports an [`OcpStatus`]; `Err` only for misuse
 //! (wrong lengths, non-finite values, invalid settings). When the SQP ends optimal but the
-//! verification finds the position, velocity or torque limits or det J exceeded only between
-//! the nodes (where the transcription does not constrain them), the OCP is re-solved from that
-//! solution with tightened node bounds and more interior det J points
-//! ([`OcpSettings::verify_retries`], default 2) and verified again against the original limits.
+//! verification (default tolerance 1e-6 relative on every bound, at 40 substeps per interval,
+//! see [`verify`]) finds the position, velocity, acceleration or torque limits or the
+//! singularity margin exceeded only between the nodes (where the transcription does not
+//! constrain them), the OCP is re-solved warm from that solution with node bounds tightened by
+//! the measured excess plus a margin, in rounds until the verification passes
+//! ([`OcpSettings::verify_retries`], default 8 rounds), each verified against the original
+//! limits. [`OcpResult`] reports `T_transcription` (the untightened optimum), `T` (the verified
+//! duration) and `tightening_rounds`.
 //!
 //! # Example
 //! ```no_run
@@ -232,6 +236,15 @@ pub struct OcpResult {
     /// Re-solves made after a verification failure between the nodes (see
     /// [`OcpSettings::verify_retries`]); `iterations`, `ipm_iterations` and `qp_ms` include them.
     pub verify_retries: usize,
+    /// Duration (s) of the documented problem's optimum: the first, untightened solve (the
+    /// transcription at the given bounds). `T` is the verified trajectory's duration, equal to
+    /// this when no back-off round was needed and at least this otherwise; `None` when nothing
+    /// was solved.
+    #[serde(rename = "T_transcription")]
+    pub t_transcription: Option<f64>,
+    /// Back-off tightening rounds it took (see [`OcpSettings::verify_retries`]); equal to
+    /// `verify_retries` (kept under its old name).
+    pub tightening_rounds: usize,
 }
 
 impl OcpResult {
@@ -256,6 +269,8 @@ impl OcpResult {
             collision: None,
             collision_pruned: None,
             verify_retries: 0,
+            t_transcription: None,
+            tightening_rounds: 0,
         }
     }
 }
@@ -496,40 +511,55 @@ fn solve_built(
     let mut out = sqp::solve(&p, z0, s);
     let mut traj = Trajectory::from_z(&p, &out.z);
     let mut ver = verify::verify(&p, &traj, s);
-    // failures only between the nodes: re-solve from the solution with tighter node position,
-    // velocity and torque bounds and / or more interior det J points, verified against the
-    // original limits
+    // the documented problem's optimum (the first, untightened solve)
+    let t_transcription = traj.duration();
+    // failures only between the nodes: back-off tightening rounds, each re-solved warm from the
+    // last solution with the node bounds tightened by the measured excess (+ a margin) and
+    // verified against the original limits, until the verification passes or the budget is
+    // spent (see OcpSettings::verify_retries)
+    const MARGIN: f64 = 1e-4;
     let mut retries = 0;
-    let (mut qd_scale, mut tau_scale, mut q_margin, mut m_int) = (1.0, 1.0, 0.0, s.interior_points);
+    let (mut qd_scale, mut qdd_scale, mut tau_scale, mut q_margin, mut eps_node, mut m_int) =
+        (1.0, 1.0, 1.0, 0.0, s.eps, s.interior_points);
     while out.status == SqpStatus::Optimal
         && !ver.passed
         && retries < s.verify_retries
-        && ver
-            .failed
-            .iter()
-            .all(|f| ["q", "qd", "torque"].contains(&f.as_str()) || (f == "singularity" && m_int > 0))
+        && ver.failed.iter().all(|f| {
+            ["q", "qd", "qdd", "torque"].contains(&f.as_str())
+                || (f == "singularity" && (ver.sign_kept || m_int > 0))
+        })
     {
         retries += 1;
         let failed = |name: &str| ver.failed.iter().any(|f| f == name);
         if failed("torque") {
-            tau_scale *= 0.998 / (1.0 + ver.torque_rel);
+            tau_scale *= (1.0 - MARGIN) / (1.0 + ver.torque_rel);
         }
         if failed("qd") {
-            qd_scale *= 0.998 / (1.0 + ver.qd_rel);
+            qd_scale *= (1.0 - MARGIN) / (1.0 + ver.qd_rel);
+        }
+        if failed("qdd") {
+            qdd_scale *= (1.0 - MARGIN) / (1.0 + ver.qdd_rel);
         }
         if failed("q") {
-            q_margin += 1.1 * ver.q;
+            q_margin += 1.1 * ver.q + 1e-6;
         }
         if failed("singularity") {
-            m_int = (2 * m_int).min(16);
+            if ver.sign_kept {
+                let deficit = (s.eps - ver.min_signed_det).max(0.0);
+                eps_node += deficit * (1.0 + MARGIN) + MARGIN * s.eps;
+            } else {
+                m_int = (2 * m_int).min(16);
+            }
         }
         let s2 = OcpSettings { interior_points: m_int, ..s.clone() };
         let (mut p2, _) = build_with_collision(robot, q0, qt, path, &s2, cm);
         p2.qd_node_scale = qd_scale;
+        p2.qdd_node_scale = qdd_scale;
         p2.q_node_margin = q_margin;
         p2.tau_node_scale = tau_scale;
+        p2.eps = eps_node;
         let (lo, hi) = p2.var_bounds();
-        if lo.iter().zip(&hi).any(|(l, h)| l > h) {
+        if lo.iter().zip(&hi).any(|(l, h)| l > h) || !p2.check_boundary().is_empty() {
             break;
         }
         let mut z = out.z.clone();
@@ -580,5 +610,7 @@ fn solve_built(
         collision: coll,
         collision_pruned: None,
         verify_retries: retries,
+        t_transcription: Some(t_transcription),
+        tightening_rounds: retries,
     }
 }

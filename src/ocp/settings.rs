@@ -217,28 +217,36 @@ pub struct OcpSettings {
     /// Print one line per SQP iteration to stderr. Default false.
     pub verbose: bool,
     // --- verification ---
-    /// Substeps per interval of the dense re-integration (at least 20). Default 40; at most
+    /// Substeps per interval of the dense re-integration (at least 20). Default 40: every
+    /// interval is sampled at 40 equally spaced points (nodes included), and the velocity and
+    /// position also at their exact extrema inside each interval; at most
     /// [`MAX_VERIFY_SAMPLES`] samples in all (`nodes * verify_substeps`).
     pub verify_substeps: usize,
-    /// Re-solves after an `optimal` SQP whose verification fails only between the nodes (the
-    /// position, velocity and torque limits, which the transcription imposes at the nodes,
-    /// and / or det J, imposed at the nodes and `interior_points` per interval): each re-solve
-    /// starts from the solution, tightens the node velocity and torque bounds by the measured
-    /// relative excess (plus 0.2 %), the node position bounds by 1.1 times the measured excess
-    /// (rad), doubles the interior points (at most 16; with `interior_points = 0`, the
-    /// paper's node-only transcription, a det J failure is not retried), and is verified
-    /// against the original limits; a re-solve that does not end optimal is dropped (the
-    /// result stays `verification_failed`). Default 2; 0 reports such a result
-    /// `verification_failed` at once.
+    /// Back-off tightening rounds after an `optimal` SQP whose verification fails only between
+    /// the nodes (the position, velocity, acceleration and torque limits, which the
+    /// transcription imposes at the nodes, and / or `s det(D J) >= eps`, imposed at the nodes
+    /// and `interior_points` per interval). Each round starts warm from the last solution,
+    /// tightens the node bounds by the measured excess plus a margin of 1e-4 relative (node
+    /// velocity, acceleration and torque bounds scaled by `(1 - 1e-4) / (1 + excess)`, node
+    /// position bounds moved in by `1.1 x` the excess (rad) plus 1e-6 rad, the node and interior
+    /// singularity bound raised to `eps + deficit (1 + 1e-4) + 1e-4 eps`; a sign change between
+    /// the nodes doubles the interior points, at most 16, and is not retried with
+    /// `interior_points = 0`, the paper's node-only transcription), re-solves, and verifies
+    /// against the original limits; rounds repeat until the verification passes or the budget
+    /// is spent. A re-solve that does not end optimal stops the rounds (the result stays
+    /// `verification_failed`). The result reports `T_transcription` (the untightened
+    /// problem's optimum), `T` (the verified trajectory) and `tightening_rounds`. Default 8
+    /// (at most 20); 0 reports such a result `verification_failed` at once.
     pub verify_retries: usize,
-    /// Relative tolerance of the verification on the q, qd, qdd, jerk and torque limits
-    /// (a fraction of each limit). Node-only bounds let the exact cubic overshoot the velocity
-    /// bound between nodes by about `jerk_max h^2 / 8`. Default 0.01.
+    /// Relative tolerance of the verification on the qd, qdd, jerk and torque limits (a
+    /// fraction of each limit). Default 1e-6 (reached by the back-off rounds of
+    /// `verify_retries`: node-only bounds let the exact cubic overshoot the velocity bound
+    /// between nodes by about `jerk_max h^2 / 8`).
     pub verify_tol_rel: f64,
-    /// Absolute tolerance of the verification on the joint position limits (rad). Default 1e-3.
+    /// Absolute tolerance of the verification on the joint position limits (rad). Default 1e-6.
     pub verify_tol_q: f64,
-    /// The verification accepts `s * det(D J) >= (1 - verify_tol_eps) * eps` between the
-    /// sample points (the sign must be kept strictly). Default 0.1.
+    /// The verification accepts `s * det(D J) >= (1 - verify_tol_eps) * eps` at the samples
+    /// (the sign must be kept strictly). Default 1e-6.
     pub verify_tol_eps: f64,
     /// Absolute tolerance on the terminal state of the re-integration (rad, rad/s, rad/s^2).
     /// Default 1e-5.
@@ -289,10 +297,10 @@ impl Default for OcpSettings {
             tr_grow_viol_ratio: 1000.0,
             verbose: false,
             verify_substeps: 40,
-            verify_retries: 2,
-            verify_tol_rel: 0.01,
-            verify_tol_q: 1e-3,
-            verify_tol_eps: 0.1,
+            verify_retries: 8,
+            verify_tol_rel: 1e-6,
+            verify_tol_q: 1e-6,
+            verify_tol_eps: 1e-6,
             verify_tol_terminal: 1e-5,
         }
     }
@@ -400,8 +408,8 @@ impl OcpSettings {
         if self.qp_max_iter == 0 {
             return bad("qp_max_iter", 0.0, "must be at least 1");
         }
-        if self.verify_retries > 5 {
-            return bad("verify_retries", self.verify_retries as f64, "at most 5");
+        if self.verify_retries > 20 {
+            return bad("verify_retries", self.verify_retries as f64, "at most 20");
         }
         if self.verify_substeps < 20 {
             return bad("verify_substeps", self.verify_substeps as f64, "must be at least 20");

@@ -181,6 +181,9 @@ pub struct Problem<'a> {
     /// Factor on the torque bounds at the nodes (1 unless the verification retry tightened
     /// it against the torque's excursion between nodes).
     pub tau_node_scale: f64,
+    /// Factor on the acceleration bounds at the nodes (1 unless the verification back-off
+    /// tightened it against the re-integration's drift from the node states).
+    pub qdd_node_scale: f64,
     /// Acceleration limits (rad/s^2).
     pub qdd_max: [f64; MAX_JOINTS],
     /// Jerk limits (rad/s^3).
@@ -277,6 +280,7 @@ impl<'a> Problem<'a> {
             qd_node_scale: 1.0,
             q_node_margin: 0.0,
             tau_node_scale: 1.0,
+            qdd_node_scale: 1.0,
             qdd_max: [0.0; MAX_JOINTS],
             jerk_max: [0.0; MAX_JOINTS],
             tau_max: [0.0; MAX_JOINTS],
@@ -506,8 +510,8 @@ impl<'a> Problem<'a> {
                 hi[b + i] = self.q_hi[i] - self.q_node_margin;
                 lo[b + n + i] = -self.qd_max[i] * self.qd_node_scale;
                 hi[b + n + i] = self.qd_max[i] * self.qd_node_scale;
-                lo[b + 2 * n + i] = -self.qdd_max[i];
-                hi[b + 2 * n + i] = self.qdd_max[i];
+                lo[b + 2 * n + i] = -self.qdd_max[i] * self.qdd_node_scale;
+                hi[b + 2 * n + i] = self.qdd_max[i] * self.qdd_node_scale;
             }
         }
         for k in 0..self.nint {

@@ -3,8 +3,18 @@
 //! The piecewise-constant jerk is integrated exactly (cubic) from `x(0) = [q0, 0, 0]`, ignoring
 //! the node states of the solver, at `substeps + 1` points of every interval. At each point
 //! the joint, velocity, acceleration, jerk and torque limits and `s * det(D J(q)) >= eps` are
-//! checked; the terminal state is compared with `[qT, 0, 0]`. The largest violation of every
-//! family is reported in its own units.
+//! checked; the terminal state is compared with `[qT, 0, 0]`. The velocity (quadratic on each
+//! interval) and the position (cubic) are in addition checked at their exact extrema inside
+//! every interval, so their check does not depend on the density. The largest violation of
+//! every family is reported in its own units and relative to its bound; [`Verification::worst`]
+//! names the family with the largest relative excess.
+//!
+//! With the default settings ([`OcpSettings::verify_substeps`] = 40,
+//! [`OcpSettings::verify_tol_rel`] = [`OcpSettings::verify_tol_eps`] = 1e-6,
+//! [`OcpSettings::verify_tol_q`] = 1e-6 rad) a passed verification means: at every sample,
+//! `|qd_i| <= (1 + 1e-6) qd_max_i` (also at the exact extrema), `|qdd_i|`, `|jerk_i|`,
+//! `|tau_i|` within `(1 + 1e-6)` times their limits, `q` within its limits to 1e-6 rad (also at
+//! the exact extrema) and `s det(D J) >= (1 - 1e-6) eps`.
 
 use super::settings::OcpSettings;
 use super::transcription::{propagate, Problem, State, MAX_STATE};
@@ -127,6 +137,8 @@ pub struct Verification {
     pub qd_rel: f64,
     /// Acceleration limits (rad/s^2).
     pub qdd: f64,
+    /// The largest acceleration excess relative to its limit (dimensionless).
+    pub qdd_rel: f64,
     /// Jerk limits (rad/s^3).
     pub jerk: f64,
     /// Torque limits (N m).
@@ -148,6 +160,11 @@ pub struct Verification {
     pub substeps: usize,
     /// The families that failed.
     pub failed: Vec<String>,
+    /// The failed family with the largest excess relative to its bound (`q`: rad over the
+    /// limit; `singularity`: `1 - min s det(D J) / eps`; `terminal`: the state error), if any.
+    pub worst: Option<String>,
+    /// That relative excess (0 when passed).
+    pub worst_rel: f64,
 }
 
 /// Verify `traj` against the limits of `p` (see the module docs).
@@ -160,6 +177,7 @@ pub fn verify(p: &Problem, traj: &Trajectory, s: &OcpSettings) -> Verification {
         qd: 0.0,
         qd_rel: 0.0,
         qdd: 0.0,
+        qdd_rel: 0.0,
         jerk: 0.0,
         torque: 0.0,
         torque_rel: 0.0,
@@ -170,6 +188,8 @@ pub fn verify(p: &Problem, traj: &Trajectory, s: &OcpSettings) -> Verification {
         sign_kept: true,
         substeps: s.verify_substeps.max(20),
         failed: Vec::new(),
+        worst: None,
+        worst_rel: 0.0,
     };
     let (mut rq, mut rqd, mut rqdd, mut rj, mut rt) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
     for sm in &samples {
@@ -189,6 +209,39 @@ pub fn verify(p: &Problem, traj: &Trajectory, s: &OcpSettings) -> Verification {
             v.torque = v.torque.max(e);
             rt = rt.max(e / p.tau_max[i]);
         }
+        if sm.node && sm.interval < traj.jerk.len() {
+            // exact extrema of the quadratic velocity and the cubic position inside the interval
+            let h = traj.h;
+            for i in 0..n {
+                let (q, qd, a, u) = (sm.q[i], sm.qd[i], sm.qdd[i], sm.jerk[i]);
+                let at = |t: f64| (q + qd * t + a * t * t / 2.0 + u * t * t * t / 6.0, qd + a * t + u * t * t / 2.0);
+                if u != 0.0 {
+                    let ts = -a / u;
+                    if ts > 0.0 && ts < h {
+                        let e = (at(ts).1.abs() - p.qd_max[i]).max(0.0);
+                        v.qd = v.qd.max(e);
+                        rqd = rqd.max(e / p.qd_max[i]);
+                    }
+                }
+                // roots of qd(t) = qd + a t + u t^2 / 2 in (0, h)
+                let mut roots = [f64::NAN; 2];
+                if u.abs() > 1e-300 {
+                    let disc = a * a - 2.0 * u * qd;
+                    if disc >= 0.0 {
+                        let sq = disc.sqrt();
+                        roots = [(-a + sq) / u, (-a - sq) / u];
+                    }
+                } else if a != 0.0 {
+                    roots[0] = -qd / a;
+                }
+                for t in roots {
+                    if t > 0.0 && t < h {
+                        let qt = at(t).0;
+                        v.q = v.q.max((p.q_lo[i] - qt).max(qt - p.q_hi[i]).max(0.0));
+                    }
+                }
+            }
+        }
         rq = rq.max(v.q);
         let sd = p.sign * sm.det;
         v.min_signed_det = v.min_signed_det.min(sd);
@@ -206,21 +259,29 @@ pub fn verify(p: &Problem, traj: &Trajectory, s: &OcpSettings) -> Verification {
     }
     v.terminal = term;
     v.qd_rel = rqd;
+    v.qdd_rel = rqdd;
     v.torque_rel = rt;
     let tol = s.verify_tol_rel;
     let sing_bad = !v.sign_kept || v.min_signed_det < (1.0 - s.verify_tol_eps) * p.eps;
-    let mut fail = |name: &str, bad: bool| {
+    let sing_rel = if p.eps > 0.0 { (1.0 - v.min_signed_det / p.eps).max(0.0) } else { 0.0 };
+    let sing_rel = if v.sign_kept { sing_rel } else { sing_rel.max(1.0) };
+    let mut worst: (Option<String>, f64) = (None, 0.0);
+    let mut fail = |name: &str, bad: bool, rel: f64| {
         if bad {
             v.failed.push(name.to_string());
+            if worst.0.is_none() || rel > worst.1 {
+                worst = (Some(name.to_string()), rel);
+            }
         }
     };
-    fail("q", rq > s.verify_tol_q);
-    fail("qd", rqd > tol);
-    fail("qdd", rqdd > tol);
-    fail("jerk", rj > tol);
-    fail("torque", rt > tol);
-    fail("terminal", term > s.verify_tol_terminal);
-    fail("singularity", sing_bad);
+    fail("q", rq > s.verify_tol_q, rq);
+    fail("qd", rqd > tol, rqd);
+    fail("qdd", rqdd > tol, rqdd);
+    fail("jerk", rj > tol, rj);
+    fail("torque", rt > tol, rt);
+    fail("terminal", term > s.verify_tol_terminal, term);
+    fail("singularity", sing_bad, sing_rel);
+    (v.worst, v.worst_rel) = worst;
     v.passed = v.failed.is_empty();
     v
 }
