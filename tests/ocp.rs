@@ -191,11 +191,12 @@ fn verification_retry_keeps_the_limits_between_nodes() {
     }
 }
 
-/// The det J branch of the retry: with one interior point per interval and a strict
-/// verification (`verify_tol_eps = 0.05`), the tunnelling pair dips to `mu ~ 0.914 eps` between
-/// the nodes (`verification_failed` without retries); the retry doubles the interior points and
-/// the result is `optimal`, with `s det(D J) >= 0.95 eps` recomputed independently from the
-/// configurations at 100 samples per interval.
+/// The det J branch of the back-off: with one interior point per interval and
+/// `verify_tol_eps = 0.05`, the tunnelling pair dips to `mu ~ 0.914 eps` between the
+/// constrained points (`verification_failed` without retries, singularity among the failed
+/// families); the rounds raise the constrained points' bound by the deficit and the result is
+/// `optimal`, with `s det(D J) >= 0.95 eps` recomputed independently from the configurations at
+/// 100 samples per interval.
 #[test]
 fn verification_retry_adds_interior_det_points() {
     let r = robot::load("nonorth3r").unwrap();
@@ -205,7 +206,7 @@ fn verification_retry_adds_interior_det_points() {
     let s0 = OcpSettings { verify_retries: 0, ..s.clone() };
     let failing = ocp::solve_pair(&r, &q0, &qt, Connection::Straight, &s0).unwrap();
     assert_eq!(failing.status, OcpStatus::VerificationFailed, "{failing:#?}");
-    assert_eq!(failing.verification.as_ref().unwrap().failed, vec!["singularity".to_string()]);
+    assert!(failing.verification.as_ref().unwrap().failed.contains(&"singularity".to_string()));
     let res = ocp::solve_pair(&r, &q0, &qt, Connection::Straight, &s).unwrap();
     assert_eq!(res.status, OcpStatus::Optimal, "{res:#?}");
     assert!(res.verify_retries >= 1);
@@ -232,15 +233,24 @@ fn the_aspect_path_seed_is_accepted() {
 /// Tunnelling between nodes on the non-orthogonal 3R at N = 50 from a straight-line start:
 /// with node-only singularity constraints (0 interior points, the paper's transcription) the
 /// SQP converges, but between nodes `mu` falls below `eps` (to about 6.6e-4 for eps = 1e-3):
-/// the verification catches it and the status is `verification_failed`. With 3 interior points
-/// the same pair is `optimal` and verified. (This pair dips below `eps` between nodes without
-/// changing sign; the verification treats a sign change the same way.)
+/// the verification catches it and, without back-off rounds, the status is
+/// `verification_failed`. With the default back-off rounds the node bound is raised by the
+/// measured deficit until the dense check passes (`optimal`, `T >= T_transcription`). With 3
+/// interior points the same pair is `optimal` and verified. (This pair dips below `eps` between
+/// nodes without changing sign; the verification treats a sign change the same way, and a sign
+/// change is not retried without interior points.)
 #[test]
 fn node_only_constraints_tunnel_and_verification_catches_it() {
     let r = robot::load("nonorth3r").unwrap();
     let q0 = [-1.6481516167031254, -0.5827533630252137, 2.936185875684651];
     let qt = [-0.8898017823062614, -1.1202950045530264, 2.072198176262118];
-    let node_only = OcpSettings { interior_points: 0, ..OcpSettings::default() };
+    let backed_off = OcpSettings { interior_points: 0, ..OcpSettings::default() };
+    let c = ocp::solve_pair(&r, &q0, &qt, Connection::Straight, &backed_off).unwrap();
+    assert_eq!(c.status, OcpStatus::Optimal, "{c:#?}");
+    assert!(c.tightening_rounds >= 1 && c.t.unwrap() >= c.t_transcription.unwrap());
+    let vc = c.verification.clone().unwrap();
+    assert!(vc.min_signed_det >= (1.0 - 1e-6) * backed_off.eps, "{vc:?}");
+    let node_only = OcpSettings { verify_retries: 0, ..backed_off };
     let a = ocp::solve_pair(&r, &q0, &qt, Connection::Straight, &node_only).unwrap();
     let va = a.verification.clone().unwrap();
     assert_eq!(a.status, OcpStatus::VerificationFailed, "{a:#?}");
@@ -491,4 +501,128 @@ fn ocp_sizes_have_upper_limits() {
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("nodes") && err.contains("2000"), "{err}");
     assert!(t0.elapsed().as_secs_f64() < 10.0);
+}
+
+/// The largest relative excess of every bound along `traj`, re-integrated independently of the
+/// library's verification: the piecewise-constant jerk integrated exactly (cubic) from
+/// `[q0, 0, 0]` at `substeps` points per interval in this test's own loop; torques by the
+/// library's RNEA, `s det(D J)` by its kinematics. Returns `[q (rad), qd, qdd, jerk, torque,
+/// eps]` (dimensionless but `q`; eps: `1 - min s det(D J) / eps`), each clipped at 0.
+fn independent_excess(r: &robot::Robot, traj: &ocp::Trajectory, eps: f64, substeps: usize) -> [f64; 6] {
+    let n = r.dof();
+    let (mut q, mut qd, mut qdd) = (traj.q0.clone(), vec![0.0; n], vec![0.0; n]);
+    let sign = cuspidal::kinematics::scaled_det(r, &q).signum();
+    let mut worst = [0.0f64; 6];
+    let check = |q: &[f64], qd: &[f64], qdd: &[f64], u: &[f64], w: &mut [f64; 6]| {
+        let tau = cuspidal::dynamics::inverse_dynamics(r, q, qd, qdd);
+        for (i, j) in r.joints.iter().enumerate() {
+            let l = &j.limits;
+            if !l.continuous {
+                w[0] = w[0].max(l.q_min - q[i]).max(q[i] - l.q_max);
+            }
+            w[1] = w[1].max(qd[i].abs() / l.qd_max - 1.0);
+            w[2] = w[2].max(qdd[i].abs() / l.qdd_max - 1.0);
+            w[3] = w[3].max(u[i].abs() / l.jerk_max - 1.0);
+            w[4] = w[4].max(tau[i].abs() / l.tau_max - 1.0);
+        }
+        w[5] = w[5].max(1.0 - sign * cuspidal::kinematics::scaled_det(r, q) / eps);
+    };
+    for u in &traj.jerk {
+        for k in 0..substeps {
+            let t = traj.h * k as f64 / substeps as f64;
+            let qs: Vec<f64> =
+                (0..n).map(|i| q[i] + qd[i] * t + qdd[i] * t * t / 2.0 + u[i] * t * t * t / 6.0).collect();
+            let vs: Vec<f64> = (0..n).map(|i| qd[i] + qdd[i] * t + u[i] * t * t / 2.0).collect();
+            let as_: Vec<f64> = (0..n).map(|i| qdd[i] + u[i] * t).collect();
+            check(&qs, &vs, &as_, u, &mut worst);
+        }
+        let h = traj.h;
+        for i in 0..n {
+            q[i] += qd[i] * h + qdd[i] * h * h / 2.0 + u[i] * h * h * h / 6.0;
+            qd[i] += qdd[i] * h + u[i] * h * h / 2.0;
+            qdd[i] += u[i] * h;
+        }
+    }
+    let last = traj.jerk.last().unwrap().clone();
+    check(&q, &qd, &qdd, &last, &mut worst);
+    worst.map(|w| w.max(0.0))
+}
+
+/// Assert that `res` is `optimal` under the default strict verification and that the
+/// independent re-integration at 4x the verification density finds no excess above 1e-6
+/// relative (1e-6 rad on the joint limits) on q, qd, qdd, jerk, torque and eps; `T` is at
+/// least the untightened optimum `T_transcription`.
+fn assert_strictly_verified(what: &str, r: &robot::Robot, res: &ocp::OcpResult, s: &OcpSettings) {
+    assert_eq!(res.status, OcpStatus::Optimal, "{what}: {res:#?}");
+    assert_eq!((s.verify_tol_rel, s.verify_tol_eps, s.verify_tol_q, s.verify_substeps), (1e-6, 1e-6, 1e-6, 40));
+    let (t, t0) = (res.t.unwrap(), res.t_transcription.unwrap());
+    assert!(t >= t0 - 1e-9 * t0, "{what}: T = {t} below T_transcription = {t0}");
+    assert_eq!(res.tightening_rounds, res.verify_retries);
+    if res.tightening_rounds == 0 {
+        assert_eq!(t, t0, "{what}");
+    }
+    let w = independent_excess(r, res.trajectory.as_ref().unwrap(), s.eps, 4 * s.verify_substeps);
+    let names = ["q", "qd", "qdd", "jerk", "torque", "eps"];
+    for (name, e) in names.iter().zip(w) {
+        assert!(e <= 1e-6, "{what}: {name} exceeds its bound by {e:e} (relative) at 160 substeps");
+    }
+    eprintln!(
+        "{what}: T = {t:.6} s, T_transcription = {t0:.6} s, {} rounds, excess {w:?}",
+        res.tightening_rounds
+    );
+}
+
+/// Issue 16.3: "optimal" means verified at the documented bounds. The issue's nonorth3r pair
+/// (the untightened optimum 3.156622 s fails on qd between the nodes) ends `optimal` after
+/// back-off rounds; with `verify_retries = 0` it is `verification_failed` naming qd as the worst
+/// violation; the verified trajectory re-integrated independently at 160 substeps stays within
+/// 1e-6 of every bound.
+#[test]
+fn strict_verification_3r_pair_holds_at_4x_density() {
+    let r = robot::load("nonorth3r").unwrap();
+    let (q0, qt) = ([4.027554, -1.775846, -2.139243], [-1.892615, -3.943174, -3.783345]);
+    let s = OcpSettings::default();
+    let res = ocp::solve_pair(&r, &q0, &qt, Connection::Straight, &s).unwrap();
+    assert_strictly_verified("nonorth3r pair", &r, &res, &s);
+    assert!(res.tightening_rounds >= 1);
+    assert!((res.t_transcription.unwrap() - 3.156622).abs() < 1e-5, "{:?}", res.t_transcription);
+    let s0 = OcpSettings { verify_retries: 0, ..s.clone() };
+    let untight = ocp::solve_pair(&r, &q0, &qt, Connection::Straight, &s0).unwrap();
+    assert_eq!(untight.status, OcpStatus::VerificationFailed);
+    let v = untight.verification.unwrap();
+    assert_eq!(v.worst.as_deref(), Some("qd"), "{v:?}");
+    assert!(v.worst_rel > 1e-6);
+    assert_eq!(untight.t, untight.t_transcription);
+}
+
+/// The paper's nonorth3r assembly-mode change (`plan amc nonorth3r --q0 0.62753,1.01262,2.60279`,
+/// aspect map at 256): every `optimal` pair, the best included, holds at 4x density.
+#[test]
+fn strict_verification_amc_nonorth3r_holds_at_4x_density() {
+    let r = robot::load("nonorth3r").unwrap();
+    let s = OcpSettings::default();
+    let map = cuspidal::aspects::build(
+        &r,
+        &cuspidal::aspects::AspectSettings { eps: s.eps, resolution: vec![256], ..Default::default() },
+    )
+    .unwrap();
+    let q0 = [0.62753, 1.01262, 2.60279];
+    let rep = cuspidal::plan::amc(&r, &q0, Some(map.as_map()), &Default::default(), &s).unwrap();
+    let b = rep.best.expect("an assembly-mode change");
+    for (k, p) in rep.pairs.iter().enumerate() {
+        if p.result.status == OcpStatus::Optimal && p.copy_of.is_none() {
+            assert_strictly_verified(&format!("amc pair {k}"), &r, &p.result, &s);
+        }
+    }
+    assert_eq!(rep.pairs[b].result.status, OcpStatus::Optimal);
+}
+
+/// A CRX-10iA/L pair inside one aspect holds at 4x density too.
+#[test]
+fn strict_verification_crx_pair_holds_at_4x_density() {
+    let r = robot::load("crx10ial").unwrap();
+    let (q0, qt) = ([0.1, 0.2, -0.3, 0.4, 0.5, 0.6], [0.3, 0.0, -0.5, 0.6, 0.8, 0.2]);
+    let s = OcpSettings::default();
+    let res = ocp::solve_pair(&r, &q0, &qt, Connection::Straight, &s).unwrap();
+    assert_strictly_verified("crx10ial pair", &r, &res, &s);
 }
