@@ -554,7 +554,10 @@ fn independent_excess(r: &robot::Robot, traj: &ocp::Trajectory, eps: f64, subste
 /// least the untightened optimum `T_transcription`.
 fn assert_strictly_verified(what: &str, r: &robot::Robot, res: &ocp::OcpResult, s: &OcpSettings) {
     assert_eq!(res.status, OcpStatus::Optimal, "{what}: {res:#?}");
-    assert_eq!((s.verify_tol_rel, s.verify_tol_eps, s.verify_tol_q, s.verify_substeps), (1e-6, 1e-6, 1e-6, 40));
+    assert_eq!(
+        (s.verify_tol_rel, s.verify_tol_eps, s.verify_tol_q, s.verify_substeps),
+        (1e-6, 1e-6, 1e-6, 40)
+    );
     let (t, t0) = (res.t.unwrap(), res.t_transcription.unwrap());
     assert!(t >= t0 - 1e-9 * t0, "{what}: T = {t} below T_transcription = {t0}");
     assert_eq!(res.tightening_rounds, res.verify_retries);

@@ -214,7 +214,9 @@ pub fn verify(p: &Problem, traj: &Trajectory, s: &OcpSettings) -> Verification {
             let h = traj.h;
             for i in 0..n {
                 let (q, qd, a, u) = (sm.q[i], sm.qd[i], sm.qdd[i], sm.jerk[i]);
-                let at = |t: f64| (q + qd * t + a * t * t / 2.0 + u * t * t * t / 6.0, qd + a * t + u * t * t / 2.0);
+                let at = |t: f64| {
+                    (q + qd * t + a * t * t / 2.0 + u * t * t * t / 6.0, qd + a * t + u * t * t / 2.0)
+                };
                 if u != 0.0 {
                     let ts = -a / u;
                     if ts > 0.0 && ts < h {
