@@ -275,6 +275,12 @@ fn print_human(r: &OcpResult) {
     println!("status      {}", r.status.as_str());
     if let Some(t) = r.t {
         println!("T           {t:.6} s (initial guess {:.6} s)", r.t_guess.unwrap_or(f64::NAN));
+        if let Some(tt) = r.t_transcription {
+            println!(
+                "T_transcription {tt:.6} s (the untightened problem's optimum), {} tightening round(s)",
+                r.tightening_rounds
+            );
+        }
     }
     println!("iterations  {} QPs, {} accepted steps", r.iterations, r.accepted_steps);
     println!("solve time  {:.1} ms ({:.1} ms in clarabel)", r.solve_ms, r.qp_ms);
@@ -482,6 +488,7 @@ fn report_plan(
                 "index": p.index, "q0": p.q0, "qT": p.qt, "connected": p.connected,
                 "path_points": p.path_points, "status": p.result.status.as_str(), "T": p.result.t,
                 "iterations": p.result.iterations, "solve_ms": p.result.solve_ms,
+                "T_transcription": p.result.t_transcription, "tightening_rounds": p.result.tightening_rounds,
                 "verification_passed": p.result.verification.as_ref().map(|v| v.passed),
                 "verification_failed": p.result.verification.as_ref().map(|v| v.failed.clone()),
                 "violated": p.result.violated.iter().map(|v| format!("{:?}", v.family)).collect::<Vec<_>>(),

@@ -324,9 +324,11 @@ fn print_plan(plan: Option<&WitnessPlan>) {
     };
     let r = &p.result;
     println!(
-        "plan (AMC)       {}: T = {} s (guess {} s), {} QPs, {:.1} ms, N = {}, eps = {:e}",
+        "plan (AMC)       {}: T = {} s (T_transcription {} s, {} rounds; guess {} s), {} QPs, {:.1} ms, N = {}, eps = {:e}",
         r.status.as_str(),
         r.t.map(|t| format!("{t:.4}")).unwrap_or_else(|| "-".into()),
+        r.t_transcription.map(|t| format!("{t:.4}")).unwrap_or_else(|| "-".into()),
+        r.tightening_rounds,
         r.t_guess.map(|t| format!("{t:.4}")).unwrap_or_else(|| "-".into()),
         r.iterations,
         r.solve_ms,
