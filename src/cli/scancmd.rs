@@ -206,6 +206,11 @@ fn scan_png(robot: &Robot, s: &ScanSettings, rep: &ScanReport, png: &Path) -> Re
             map.components().iter().filter(|c| c.sign < 0).count()
         ),
         format!("verdict: {}", if rep.cuspidal { "cuspidal" } else { "no nonsingular change" }),
+        format!(
+            "eps -> 0: {}{}",
+            rep.verdict,
+            rep.margin.map(|m| format!(", margin {m:.2e}")).unwrap_or_default()
+        ),
     ];
     let fig = WorkspaceFigure {
         title: format!("Scan of {}: IKS per aspect", robot.name),
@@ -231,7 +236,19 @@ fn print_report(r: &ScanReport) {
         "IKS              up to {} per pose, up to {} in one aspect; histogram {:?}",
         r.max_iks, r.max_iks_per_aspect, r.iks_histogram
     );
-    println!("verdict (map)    {}", if r.cuspidal { "CUSPIDAL" } else { "no nonsingular change found" });
+    println!(
+        "verdict (map)    {} at eps {:e}",
+        if r.cuspidal { "CUSPIDAL" } else { "no nonsingular change found" },
+        r.eps
+    );
+    println!(
+        "verdict (eps->0) {}{}; {}",
+        r.verdict.to_string().to_uppercase(),
+        r.margin.map(|m| format!(", margin {m:.3e}")).unwrap_or_default(),
+        r.verdict_reason
+    );
+    let tried: Vec<String> = r.margin_eps_tried.iter().map(|e| format!("{e:e}")).collect();
+    println!("margin search    eps tried {}", tried.join(", "));
     if let Some(w) = &r.witness {
         println!(
             "witness          pose at {}, IKS {} and {} in component {}",
@@ -465,6 +482,9 @@ pub const SWEEP_COLUMNS: &[&str] = &[
     "refinements",
     "mode",
     "seconds",
+    "verdict",
+    "margin",
+    "margin_eps",
 ];
 
 /// One sweep row from a scan report.
@@ -488,6 +508,9 @@ pub fn sweep_row(rep: &ScanReport) -> Row {
         rep.refinements.to_string(),
         rep.mode.to_string(),
         format!("{:.4}", rep.seconds),
+        rep.verdict.to_string(),
+        rep.margin.map(|m| format!("{m:.4e}")).unwrap_or_default(),
+        rep.margin_eps.map(|e| format!("{e:e}")).unwrap_or_default(),
     ];
     SWEEP_COLUMNS.iter().zip(vals).map(|(k, v)| (k.to_string(), v)).collect()
 }

@@ -6,6 +6,16 @@
 //! in this domain) when some pose has two IKS in one component; the witness pair is then joined
 //! by a densely re-checked path. For 3R robots the independent cusp verdict
 //! ([`super::cusps`]) is reported beside it, and disagreement is flagged.
+//!
+//! # Cuspidality margin
+//! Being cuspidal is a property of the robot, not of `eps`: a robot whose regions with more IKS
+//! are thin wedges (an orthogonal 3R just above the C1 boundary) has verified witnesses only
+//! below some `eps`. When no witness exists at the user's `eps`, the scan is repeated at
+//! decreasing `eps` (the ladder of [`ScanSettings::margin_ladder`]); the **margin** is the best
+//! min `s det(D J)` along a verified witness path at the largest `eps` of the ladder where one
+//! exists, and the [`Verdict`] is `cuspidal`, `non-cuspidal` or `undecided` (see
+//! [`ScanReport::verdict`]). [`ScanReport::cuspidal`] still answers "is there an assembly-mode
+//! change with margin >= the user's `eps`".
 
 use super::cusps::{find_cusps, CuspSettings, CuspVerdict};
 use crate::aspects::{self, AspectError, AspectMap, AspectSettings, Domain, Evidence, PathSettings};
@@ -50,6 +60,19 @@ pub struct ScanSettings {
     /// Witness candidates (pairs of IKS in one component) whose path is tried per pass.
     /// Default 20.
     pub witness_tries: usize,
+    /// Smallest `eps` of the margin search, in the units of `aspects.eps` (m^3 for position
+    /// tasks, dimensionless for pose tasks). When no verified witness exists at `aspects.eps`,
+    /// the scan is repeated at `aspects.eps * margin_factor^k`, k = 1, 2, ..., down to this
+    /// value (see [`ScanSettings::margin_ladder`]); `margin_eps_min >= aspects.eps` turns the
+    /// search off. Default 1e-6.
+    pub margin_eps_min: f64,
+    /// Ratio between consecutive `eps` of the margin search, in (0, 1). Default 0.1 (one
+    /// decade per step: 1e-3, 1e-4, 1e-5, 1e-6 from the default `eps`).
+    pub margin_factor: f64,
+    /// Verified witness paths compared for the margin in the pass that finds the first one
+    /// (among the [`ScanSettings::witness_tries`] candidates): the margin is the best of their
+    /// min `s det(D J)`. 1 = the first witness only. Default 3.
+    pub margin_paths: usize,
 }
 
 impl Default for ScanSettings {
@@ -67,6 +90,9 @@ impl Default for ScanSettings {
             path: PathSettings::default(),
             refine: 3,
             witness_tries: 20,
+            margin_eps_min: 1e-6,
+            margin_factor: 0.1,
+            margin_paths: 3,
         }
     }
 }
@@ -77,6 +103,13 @@ pub const MAX_POSES: usize = 1_000_000;
 
 /// Largest accepted [`ScanSettings::refine`] (each pass may double the cells and the poses).
 pub const MAX_REFINE: usize = 6;
+
+/// Largest number of `eps` values of the margin search ([`ScanSettings::margin_ladder`]): each
+/// one may cost a whole scan.
+pub const MAX_MARGIN_RUNGS: usize = 12;
+
+/// Largest accepted [`ScanSettings::margin_paths`].
+pub const MAX_MARGIN_PATHS: usize = 100;
 
 impl ScanSettings {
     /// Check the scan's own fields (`poses` in 1..=[`MAX_POSES`], `cusp_samples <= MAX_POSES`,
@@ -113,7 +146,55 @@ impl ScanSettings {
         if !(0.0..=1.0).contains(&self.boundary_fraction) {
             return Err(ScanError::Settings("boundary_fraction must be in [0, 1]".into()));
         }
+        if !positive(self.margin_eps_min) {
+            return Err(ScanError::Settings(format!(
+                "margin_eps_min must be finite and > 0, got {}",
+                self.margin_eps_min
+            )));
+        }
+        if !(self.margin_factor > 0.0 && self.margin_factor < 1.0) {
+            return Err(ScanError::Settings(format!(
+                "margin_factor must be in (0, 1), got {}",
+                self.margin_factor
+            )));
+        }
+        if !(1..=MAX_MARGIN_PATHS).contains(&self.margin_paths) {
+            return Err(ScanError::Settings(format!(
+                "margin_paths must be in 1..={MAX_MARGIN_PATHS}, got {}",
+                self.margin_paths
+            )));
+        }
+        let eps = self.aspects.eps;
+        if eps.is_finite() && eps > self.margin_eps_min {
+            let rungs = 1.0 + (eps / self.margin_eps_min).ln() / (1.0 / self.margin_factor).ln();
+            if rungs > MAX_MARGIN_RUNGS as f64 + 1e-6 {
+                return Err(ScanError::Settings(format!(
+                    "margin_factor {} and margin_eps_min {:e} give {} eps values from eps = {eps:e}, \
+                     more than {MAX_MARGIN_RUNGS}",
+                    self.margin_factor,
+                    self.margin_eps_min,
+                    rungs.floor()
+                )));
+            }
+        }
         Ok(())
+    }
+
+    /// The `eps` values of the margin search, largest first: `aspects.eps`, then
+    /// `aspects.eps * margin_factor^k` for k = 1, 2, ... while `>= margin_eps_min` (within a
+    /// relative 1e-9, each rounded to 12 significant digits so that decades print as `1e-5`).
+    /// Just `[aspects.eps]` when `aspects.eps <= margin_eps_min`.
+    pub fn margin_ladder(&self) -> Vec<f64> {
+        let mut v = vec![self.aspects.eps];
+        let mut e = self.aspects.eps;
+        while v.len() < MAX_MARGIN_RUNGS {
+            e *= self.margin_factor;
+            if !(e >= self.margin_eps_min * (1.0 - 1e-9)) {
+                break;
+            }
+            v.push(format!("{e:.11e}").parse().unwrap_or(e));
+        }
+        v
     }
 }
 
@@ -136,8 +217,35 @@ pub struct Witness {
     pub path: Vec<Vec<f64>>,
     /// Path length (rad, Euclidean in joint space).
     pub path_length: f64,
-    /// Minimum `mu` found by the dense re-check along the path.
+    /// Minimum `s det(D J)` (`s` the sign at `q_a`; units of eps) over the dense re-check
+    /// samples along the path (spacing [`PathSettings::check_step`]). Between samples the
+    /// re-check verifies `s det(D J) >= eps` of the map the path was found in (the margin
+    /// search's [`ScanReport::margin_eps`] for the margin witness).
     pub min_mu: f64,
+}
+
+/// The verdict of the margin search (`eps -> 0`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Verdict {
+    /// A verified witness exists at some `eps` of the ladder: the robot is cuspidal, with
+    /// [`ScanReport::margin`].
+    Cuspidal,
+    /// No verified witness down to the smallest `eps` tried, and (3R robots) no cusp point.
+    NonCuspidal,
+    /// No verified witness down to the smallest `eps` tried, but the cusp verdict finds cusp
+    /// points (cuspidal for a generic 3R robot): [`ScanReport::verdict_reason`] says why.
+    Undecided,
+}
+
+impl std::fmt::Display for Verdict {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Verdict::Cuspidal => "cuspidal",
+            Verdict::NonCuspidal => "non-cuspidal",
+            Verdict::Undecided => "undecided",
+        })
+    }
 }
 
 /// Result of a scan.
@@ -151,8 +259,30 @@ pub struct ScanReport {
     pub eps: f64,
     /// Evidence the map verdict rests on (grid, certified, roadmap).
     pub mode: Evidence,
-    /// Some sampled pose has two IKS in one component, joined by a verified path.
+    /// Some sampled pose has two IKS in one component, joined by a verified path, at the
+    /// user's `eps`: an assembly-mode change with margin >= `eps` exists. See [`Self::verdict`]
+    /// for the answer as `eps -> 0`.
     pub cuspidal: bool,
+    /// Verdict of the margin search: `cuspidal` when a verified witness exists at some `eps`
+    /// of [`Self::margin_eps_tried`], `non-cuspidal` when none exists down to the smallest and
+    /// (3R) the cusp search finds no cusp point, `undecided` when none exists but cusp points
+    /// do. Never `non-cuspidal` against cusp points.
+    pub verdict: Verdict,
+    /// Why the verdict (which `eps` gave the witness, or what is missing).
+    pub verdict_reason: String,
+    /// Cuspidality margin: the best min `s det(D J)` along a verified witness path (units of
+    /// eps: m^3 for position tasks, dimensionless for pose tasks), found at the largest `eps`
+    /// of the ladder where a witness exists. A verified lower bound of the largest `eps` at
+    /// which an assembly-mode change exists (`>= margin_eps`). `None` when no witness exists
+    /// at any `eps` tried.
+    pub margin: Option<f64>,
+    /// The `eps` of the map in which the margin's witness was found (units of eps).
+    pub margin_eps: Option<f64>,
+    /// The `eps` values searched, largest first (the user's `eps` first; the search stops at
+    /// the first with a witness).
+    pub margin_eps_tried: Vec<f64>,
+    /// The witness whose path gives the margin (min `s det(D J)` along it = `margin`).
+    pub margin_witness: Option<Witness>,
     /// The witness, when cuspidal.
     pub witness: Option<Witness>,
     /// Poses sampled.
@@ -251,7 +381,7 @@ fn near_boundary(robot: &Robot, mut q: Vec<f64>, rng: &mut impl Rng) -> Option<V
     Some(q)
 }
 
-/// Per-pose outcome.
+/// Per-pose outcome in one map.
 struct PoseOutcome {
     sample: Vec<f64>,
     distinct: usize,
@@ -259,35 +389,46 @@ struct PoseOutcome {
     pair: Option<(Vec<f64>, Vec<f64>, u32)>,
 }
 
-fn analyse_pose(
-    robot: &Robot,
-    map: &dyn AspectMap,
+/// The IK of one sampled pose, independent of the map (and so of `eps`): the margin search
+/// locates the same solutions in the map of every `eps` it tries.
+struct SolvedPose {
     sample: Vec<f64>,
-    settings: &ScanSettings,
-) -> Option<PoseOutcome> {
+    /// Distinct IKS (mod 2 pi).
+    distinct: usize,
+    /// The IKS, with their copies inside the limits in the `limits` domain.
+    all: Vec<ik::IkSolution>,
+}
+
+fn solve_pose(robot: &Robot, domain: Domain, sample: Vec<f64>, settings: &ScanSettings) -> Option<SolvedPose> {
     let t = kinematics::fk(robot, &sample);
     let target = match robot.task {
         Task::Position => Target::Position(t.pos),
         Task::Pose => Target::Pose(t),
     };
-    let (distinct, max_share, pair) = analyse_target(robot, map, &target, settings)?;
-    Some(PoseOutcome { sample, distinct, max_share, pair })
+    let (distinct, all) = solve_target(robot, domain, &target, settings)?;
+    Some(SolvedPose { sample, distinct, all })
 }
 
-/// IK of one target, every IKS located in `map`: (distinct IKS, largest number of distinct IKS
-/// in one component, a pair of distinct IKS in one component if any).
-pub(crate) fn analyse_target(
+/// All IKS of one target: (distinct IKS, the IKS with their copies inside the limits in the
+/// `limits` domain).
+fn solve_target(
     robot: &Robot,
-    map: &dyn AspectMap,
+    domain: Domain,
     target: &Target,
     settings: &ScanSettings,
-) -> Option<(usize, usize, Option<(Vec<f64>, Vec<f64>, u32)>)> {
+) -> Option<(usize, Vec<ik::IkSolution>)> {
     let res = ik::solve(robot, target, &settings.ik).ok()?;
     let distinct = res.solutions.len();
-    let all = match map.domain() {
-        Domain::Torus => res.solutions.clone(),
+    let all = match domain {
+        Domain::Torus => res.solutions,
         Domain::Limits => ik::with_copies(robot, &res.solutions),
     };
+    Some((distinct, all))
+}
+
+/// Every IKS located in `map`: (largest number of distinct IKS in one component, a pair of
+/// distinct IKS in one component if any).
+fn share_components(map: &dyn AspectMap, all: &[ik::IkSolution]) -> (usize, Option<(Vec<f64>, Vec<f64>, u32)>) {
     // Ordered by component id: the pair (and so the witness) does not depend on hashing.
     let mut by_comp: BTreeMap<u32, Vec<usize>> = BTreeMap::new();
     for (k, s) in all.iter().enumerate() {
@@ -316,6 +457,19 @@ pub(crate) fn analyse_target(
             }
         }
     }
+    (max_share, pair)
+}
+
+/// IK of one target, every IKS located in `map`: (distinct IKS, largest number of distinct IKS
+/// in one component, a pair of distinct IKS in one component if any).
+pub(crate) fn analyse_target(
+    robot: &Robot,
+    map: &dyn AspectMap,
+    target: &Target,
+    settings: &ScanSettings,
+) -> Option<(usize, usize, Option<(Vec<f64>, Vec<f64>, u32)>)> {
+    let (distinct, all) = solve_target(robot, map.domain(), target, settings)?;
+    let (max_share, pair) = share_components(map, &all);
     Some((distinct, max_share, pair))
 }
 
@@ -396,16 +550,29 @@ fn draw_samples(
 /// Outcome of one pass (one map, one set of samples).
 struct Pass {
     outcomes: Vec<PoseOutcome>,
+    /// The first candidate whose path passed the re-check.
     witness: Option<Witness>,
+    /// The verified witness with the largest min `s det(D J)` among the first
+    /// [`ScanSettings::margin_paths`] verified ones.
+    best: Option<Witness>,
+    /// Candidates rejected before the first verified one.
     rejected: usize,
     notes: Vec<String>,
 }
 
-fn run_pass(robot: &Robot, map: &dyn AspectMap, samples: Vec<Vec<f64>>, settings: &ScanSettings) -> Pass {
-    let outcomes: Vec<PoseOutcome> =
-        samples.into_par_iter().filter_map(|q| analyse_pose(robot, map, q, settings)).collect();
-    // Witness: the first candidate pair whose path passes the dense re-check.
-    let mut witness = None;
+fn run_pass(robot: &Robot, map: &dyn AspectMap, solved: &[SolvedPose], settings: &ScanSettings) -> Pass {
+    let outcomes: Vec<PoseOutcome> = solved
+        .par_iter()
+        .map(|s| {
+            let (max_share, pair) = share_components(map, &s.all);
+            PoseOutcome { sample: s.sample.clone(), distinct: s.distinct, max_share, pair }
+        })
+        .collect();
+    // Witness: the first candidate pair whose path passes the dense re-check; then up to
+    // `margin_paths - 1` more verified candidates for the margin.
+    let mut witness: Option<Witness> = None;
+    let mut best: Option<Witness> = None;
+    let mut verified = 0;
     let mut rejected = 0;
     let mut notes = Vec::new();
     for o in outcomes.iter().filter(|o| o.pair.is_some()).take(settings.witness_tries.max(1)) {
@@ -413,7 +580,7 @@ fn run_pass(robot: &Robot, map: &dyn AspectMap, samples: Vec<Vec<f64>>, settings
         match map.path(&qa, &qb, &settings.path) {
             Ok(p) if p.connected() => {
                 let t = kinematics::fk(robot, &o.sample);
-                witness = Some(Witness {
+                let w = Witness {
                     sample: o.sample.clone(),
                     position: [t.pos.x, t.pos.y, t.pos.z],
                     rpy: (robot.task == Task::Pose).then(|| t.rpy()),
@@ -423,24 +590,111 @@ fn run_pass(robot: &Robot, map: &dyn AspectMap, samples: Vec<Vec<f64>>, settings
                     path: p.waypoints.clone(),
                     path_length: p.length,
                     min_mu: p.min_mu,
-                });
-                break;
+                };
+                if best.as_ref().is_none_or(|b| w.min_mu > b.min_mu) {
+                    best = Some(w.clone());
+                }
+                if witness.is_none() {
+                    witness = Some(w);
+                }
+                verified += 1;
+                if verified >= settings.margin_paths {
+                    break;
+                }
             }
-            Ok(p) => {
+            Ok(p) if witness.is_none() => {
                 rejected += 1;
                 if rejected <= 3 {
                     notes.push(format!("witness candidate rejected: {}", p.reason));
                 }
             }
-            Err(e) => {
+            Err(e) if witness.is_none() => {
                 rejected += 1;
                 if rejected <= 3 {
                     notes.push(format!("witness candidate rejected: {e}"));
                 }
             }
+            _ => {}
         }
     }
-    Pass { outcomes, witness, rejected, notes }
+    Pass { outcomes, witness, best, rejected, notes }
+}
+
+/// The scan at one `eps`: the passes of [`scan_robot`]'s refinement, ending with the map and
+/// the pass the verdict comes from.
+struct Rung {
+    map: aspects::Aspects,
+    pass: Pass,
+    refinements: usize,
+    rejected: usize,
+    notes: Vec<String>,
+}
+
+/// Inputs shared by every `eps` of one scan.
+struct ScanContext<'a> {
+    robot: &'a Robot,
+    settings: &'a ScanSettings,
+    cusp: Option<&'a CuspVerdict>,
+    cusp_says: Option<bool>,
+    collision: Option<std::sync::Arc<crate::collision::CollisionModel>>,
+}
+
+/// The IK of the samples of pass `k`, solved once and reused at every `eps` (the samples do
+/// not depend on `eps`).
+type SolvedCache = Vec<Option<Vec<SolvedPose>>>;
+
+fn scan_at(ctx: &ScanContext, eps: f64, cache: &mut SolvedCache, label: &str) -> Result<Rung, ScanError> {
+    let settings = ctx.settings;
+    let mut aspects_settings = AspectSettings { eps, ..settings.aspects.clone() };
+    let (mut poses, mut cusp_samples) = (settings.poses, settings.cusp_samples);
+    let mut notes = Vec::new();
+    let mut rejected = 0;
+    let mut refinements = 0;
+    loop {
+        let map = aspects::build_with_collision(ctx.robot, &aspects_settings, ctx.collision.clone())?;
+        if cache.len() <= refinements {
+            cache.resize_with(refinements + 1, || None);
+        }
+        let solved = cache[refinements].get_or_insert_with(|| {
+            let samples = draw_samples(
+                ctx.robot,
+                map.domain(),
+                settings,
+                ctx.cusp,
+                poses,
+                cusp_samples,
+                refinements as u64,
+            );
+            samples.into_par_iter().filter_map(|q| solve_pose(ctx.robot, map.domain(), q, settings)).collect()
+        });
+        let pass = run_pass(ctx.robot, map.as_map(), solved, settings);
+        rejected += pass.rejected;
+        let leak = pass.rejected > 0;
+        let again = pass.witness.is_none() && (leak || ctx.cusp_says == Some(true));
+        if !again || refinements >= settings.refine {
+            return Ok(Rung { map, pass, refinements, rejected, notes });
+        }
+        refinements += 1;
+        let res: Vec<usize> = aspects_settings.resolution.iter().map(|r| (r * 2).min(4096)).collect();
+        if leak && !aspects_settings.certified {
+            aspects_settings.certified = true;
+            notes.push(format!("{label}pass {refinements}: leak, certified map"));
+        } else if leak {
+            aspects_settings.resolution = res;
+            notes.push(format!(
+                "{label}pass {refinements}: leak, certified map at {:?}",
+                aspects_settings.resolution
+            ));
+        } else {
+            aspects_settings.resolution = res;
+            poses *= 2;
+            cusp_samples *= 2;
+            notes.push(format!(
+                "{label}pass {refinements}: no witness, {:?} cells and {poses} poses",
+                aspects_settings.resolution
+            ));
+        }
+    }
 }
 
 /// Scan one robot.
@@ -455,8 +709,15 @@ fn run_pass(robot: &Robot, map: &dyn AspectMap, samples: Vec<Vec<f64>>, settings
 /// poses and cusp samples (new seeds). The map verdict stays independent of the cusp verdict
 /// in what it asserts: "cuspidal" always rests on a verified path in the final map; the cusp
 /// verdict only decides whether more effort is spent. The report's statistics are those of
-/// the last pass. When the map finds a witness and the cusp search found no cusp, the cusp
-/// search is repeated on a grid twice as fine.
+/// the last pass at the user's `eps`. When the map finds a witness and the cusp search found
+/// no cusp, the cusp search is repeated on a grid twice as fine.
+///
+/// # Margin
+/// When no witness exists at the user's `eps`, the same passes (same samples, whose IK is
+/// solved once) run at each smaller `eps` of [`ScanSettings::margin_ladder`] until one gives a
+/// witness. The margin is the best min `s det(D J)` of the verified paths of that pass (up to
+/// [`ScanSettings::margin_paths`] of them); at the user's `eps` it is at least `eps`, and
+/// the verdict follows [`ScanReport::verdict`].
 pub fn scan_robot(robot: &Robot, settings: &ScanSettings) -> Result<ScanReport, ScanError> {
     scan_robot_with(robot, settings, None)
 }
@@ -476,55 +737,17 @@ pub fn scan_robot_with(
         None
     };
     let cusp_says = cusp.as_ref().filter(|c| c.genericity.is_generic()).map(|c| c.cuspidal);
-    let mut aspects_settings = settings.aspects.clone();
-    let (mut poses, mut cusp_samples) = (settings.poses, settings.cusp_samples);
-    let mut notes = Vec::new();
-    let mut rejected = 0;
-    let mut refinements = 0;
-    let (map, pass) = loop {
-        let map = aspects::build_with_collision(robot, &aspects_settings, collision.clone())?;
-        let samples = draw_samples(
-            robot,
-            map.domain(),
-            settings,
-            cusp.as_ref(),
-            poses,
-            cusp_samples,
-            refinements as u64,
-        );
-        let pass = run_pass(robot, map.as_map(), samples, settings);
-        rejected += pass.rejected;
-        let leak = pass.rejected > 0;
-        let again = pass.witness.is_none() && (leak || cusp_says == Some(true));
-        if !again || refinements >= settings.refine {
-            break (map, pass);
-        }
-        refinements += 1;
-        let res: Vec<usize> = aspects_settings.resolution.iter().map(|r| (r * 2).min(4096)).collect();
-        if leak && !aspects_settings.certified {
-            aspects_settings.certified = true;
-            notes.push(format!("pass {refinements}: leak, certified map"));
-        } else if leak {
-            aspects_settings.resolution = res;
-            notes.push(format!(
-                "pass {refinements}: leak, certified map at {:?}",
-                aspects_settings.resolution
-            ));
-        } else {
-            aspects_settings.resolution = res;
-            poses *= 2;
-            cusp_samples *= 2;
-            notes.push(format!(
-                "pass {refinements}: no witness, {:?} cells and {poses} poses",
-                aspects_settings.resolution
-            ));
-        }
-    };
-    let Pass { outcomes, witness, notes: pass_notes, .. } = pass;
+    let ladder = settings.margin_ladder();
+    let ctx = ScanContext { robot, settings, cusp: cusp.as_ref(), cusp_says, collision };
+    let mut cache: SolvedCache = Vec::new();
+    let Rung { map, pass, refinements, rejected, mut notes } = scan_at(&ctx, ladder[0], &mut cache, "")?;
+    let Pass { outcomes, witness, best, notes: pass_notes, .. } = pass;
     notes.extend(pass_notes);
     let comps = map.components();
     let components_pos = comps.iter().filter(|c| c.sign > 0).count();
     let components_neg = comps.iter().filter(|c| c.sign < 0).count();
+    let (domain, mode, resolution) = (map.domain(), map.evidence(), map.stats().resolution);
+    drop(map);
     let mut hist = vec![0usize; 17];
     let mut with_change = 0;
     let mut max_share = 0;
@@ -542,7 +765,25 @@ pub fn scan_robot_with(
         hist.pop();
     }
     let cuspidal = witness.is_some();
-    if cuspidal && cusp.as_ref().is_some_and(|c| !c.cuspidal) {
+    // The margin search: smaller eps until a witness is verified.
+    let mut margin_witness = best.map(|w| (ladder[0], w));
+    let mut tried = vec![ladder[0]];
+    for &eps in &ladder[1..] {
+        if margin_witness.is_some() {
+            break;
+        }
+        tried.push(eps);
+        let rung = scan_at(&ctx, eps, &mut cache, &format!("eps {eps:e}, "))?;
+        notes.extend(rung.notes);
+        if let Some(w) = rung.pass.best {
+            notes.push(format!(
+                "margin search: verified witness at eps {eps:e} ({} refinement(s))",
+                rung.refinements
+            ));
+            margin_witness = Some((eps, w));
+        }
+    }
+    if margin_witness.is_some() && cusp.as_ref().is_some_and(|c| !c.cuspidal) {
         let finer =
             CuspSettings { grid: settings.cusps.grid * 2, exhaustive: true, ..settings.cusps.clone() };
         if let Some(c) = find_cusps(robot, &finer) {
@@ -552,14 +793,44 @@ pub fn scan_robot_with(
             cusp = Some(c);
         }
     }
+    let smallest = *tried.last().unwrap();
+    let (verdict, verdict_reason) = match (&margin_witness, cusp.as_ref()) {
+        (Some((e, w)), _) => (
+            Verdict::Cuspidal,
+            format!("verified witness at eps {e:e}, min s det(D J) {:.3e} along its path", w.min_mu),
+        ),
+        (None, Some(c)) if c.cuspidal => (
+            Verdict::Undecided,
+            format!(
+                "the cusp verdict finds {} cusp point(s){} but no verified witness exists down to eps {smallest:e}",
+                c.cusps.len(),
+                if c.genericity.is_generic() { "" } else { " (non-generic robot)" }
+            ),
+        ),
+        (None, Some(_)) => (
+            Verdict::NonCuspidal,
+            format!("no verified witness down to eps {smallest:e} and no cusp point"),
+        ),
+        (None, None) if robot.task == Task::Position && robot.dof() == 3 => (
+            Verdict::NonCuspidal,
+            format!("no verified witness down to eps {smallest:e} (cusp verdict not computed)"),
+        ),
+        (None, None) => (Verdict::NonCuspidal, format!("no verified witness down to eps {smallest:e}")),
+    };
     let disagreement = cusp.as_ref().filter(|c| c.genericity.is_generic()).map(|c| c.cuspidal != cuspidal);
     let poses = outcomes.len();
     Ok(ScanReport {
         robot: robot.name.clone(),
-        domain: map.domain(),
+        domain,
         eps: settings.aspects.eps,
-        mode: map.evidence(),
+        mode,
         cuspidal,
+        verdict,
+        verdict_reason,
+        margin: margin_witness.as_ref().map(|(_, w)| w.min_mu),
+        margin_eps: margin_witness.as_ref().map(|(e, _)| *e),
+        margin_eps_tried: tried,
+        margin_witness: margin_witness.map(|(_, w)| w),
         witness,
         poses,
         poses_with_change: with_change,
@@ -572,7 +843,7 @@ pub fn scan_robot_with(
         cusp,
         disagreement,
         refinements,
-        resolution: map.stats().resolution,
+        resolution,
         rejected_candidates: rejected,
         seconds: t0.elapsed().as_secs_f64(),
         notes,
