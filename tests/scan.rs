@@ -204,17 +204,139 @@ fn paper_robot_cuspidal_puma_and_elbow_not() {
     }
 }
 
+/// Smallest `s det(D J)` (`s` the sign at the first waypoint) along a witness polyline,
+/// resampled every `step` rad (Euclidean, all joints): an independent re-check of its margin.
+fn min_signed_det_along(r: &Robot, path: &[Vec<f64>], step: f64) -> f64 {
+    let det = |q: &[f64]| cuspidal::kinematics::scaled_det(r, q);
+    let s = det(&path[0]).signum();
+    let mut m = f64::INFINITY;
+    for w in path.windows(2) {
+        let len = w[0].iter().zip(&w[1]).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt();
+        let n = (len / step).ceil().max(1.0) as usize;
+        for k in 0..=n {
+            let t = k as f64 / n as f64;
+            let q: Vec<f64> = w[0].iter().zip(&w[1]).map(|(a, b)| a + t * (b - a)).collect();
+            m = m.min(s * det(&q));
+        }
+    }
+    m
+}
+
+/// Relative tolerance of the margin's independent re-check: the margin is the minimum over the
+/// scan's re-check samples (spacing `path.check_step` = 0.01 rad); between them the path is
+/// verified only down to `margin_eps`, so a 10x finer resampling may find values below the
+/// margin by the curvature of `det` over one sample spacing (observed < 1e-3 relative).
+const MARGIN_RECHECK_TOL: f64 = 1e-2;
+
+/// The margin's witness is genuine: two different IKS of one tool point (1e-9 m), and its path
+/// resampled 10x finer than the scan's re-check keeps `s det(D J) >= margin_eps` everywhere and
+/// `>= margin (1 - MARGIN_RECHECK_TOL)`.
+fn assert_margin_witness_rechecks(r: &Robot, rep: &cuspidal::scan::robot_scan::ScanReport) {
+    let (m, e) = (rep.margin.unwrap(), rep.margin_eps.unwrap());
+    let w = rep.margin_witness.as_ref().expect("a margin comes with its witness");
+    assert_eq!(w.min_mu, m, "the margin is the witness path's min s det(D J)");
+    let (pa, pb) = (cuspidal::kinematics::fk(r, &w.q_a).pos, cuspidal::kinematics::fk(r, &w.q_b).pos);
+    assert!((pa - pb).norm() < 1e-9, "the two IKS reach different points");
+    assert!(cuspidal::math::torus_distance(&w.q_a, &w.q_b) > 1e-3, "the two IKS are one solution");
+    let fine = min_signed_det_along(r, &w.path, 1e-3);
+    eprintln!("margin {m:.4e} at eps {e:e}: fine re-check min {fine:.4e}");
+    assert!(fine >= e, "fine re-check {fine:e} < margin_eps {e:e}");
+    assert!(fine >= m * (1.0 - MARGIN_RECHECK_TOL), "fine re-check {fine:e} below margin {m:e}");
+}
+
+/// The near-C1 orthogonal 3R robot of the margin tests (Khalil d2 = 1, r2 = 1, r3 = 0,
+/// d3 = 0.75, d4 = 3.05): just above the C1 boundary (its cusp verdict changes at d4 ~ 3.08),
+/// found by a sweep of d4 over 3.015..3.18 at eps 1e-3, 1e-4, 1e-5, 1e-6 (torus, 192 cells):
+/// no verified witness at 1e-3 or 1e-4, one at 1e-5.
+fn near_c1_robot() -> Robot {
+    orth_robot(1.0, 0.75, 3.05)
+}
+
+/// Issue 16.1: a near-C1 orthogonal 3R robot is non-cuspidal at eps 1e-3 (the user's eps: the
+/// `cuspidal` field), and the margin search (1e-3, 1e-4, 1e-5) calls it cuspidal with a margin
+/// between 1e-5 and 1e-4, whose witness path re-checks.
+#[test]
+fn margin_search_finds_the_near_c1_robot_cuspidal() {
+    use cuspidal::scan::robot_scan::Verdict;
+    let r = near_c1_robot();
+    let rep = scan_robot(&r, &torus_settings(1e-3, 300, 192)).unwrap();
+    assert!(!rep.cuspidal, "a witness at eps 1e-3: {:?}", rep.witness.as_ref().map(|w| w.min_mu));
+    assert!(rep.cusp.as_ref().unwrap().cuspidal && rep.cusp.as_ref().unwrap().genericity.is_generic());
+    assert_eq!(rep.verdict, Verdict::Cuspidal, "{}: {:?}", rep.verdict_reason, rep.notes);
+    assert_eq!(rep.margin_eps_tried, [1e-3, 1e-4, 1e-5]);
+    assert_eq!(rep.margin_eps, Some(1e-5));
+    let m = rep.margin.unwrap();
+    assert!(m > 1e-5 && m < 1e-4, "margin {m:e}");
+    assert_margin_witness_rechecks(&r, &rep);
+    // A cuspidal robot at the user's eps: the margin is >= eps and no smaller eps is tried.
+    let orth = robot::bundled("orth3r").unwrap();
+    let rep = scan_robot(&orth, &torus_settings(1e-3, 150, 160)).unwrap();
+    assert!(rep.cuspidal && rep.verdict == Verdict::Cuspidal, "{}", rep.verdict_reason);
+    assert_eq!((rep.margin_eps_tried.as_slice(), rep.margin_eps), (&[1e-3][..], Some(1e-3)));
+    assert!(rep.margin.unwrap() >= rep.witness.as_ref().unwrap().min_mu, "the margin is the best path's");
+    assert_margin_witness_rechecks(&orth, &rep);
+}
+
+/// Issue 16.1: the PUMA-like and elbow arms (no cusp point) are `non-cuspidal`: no witness down
+/// to the smallest eps of the default ladder (1e-4, 1e-5, 1e-6 from eps 1e-4), no margin.
+#[test]
+fn margin_search_non_cuspidal_robots() {
+    use cuspidal::scan::robot_scan::Verdict;
+    for f in ["puma3r.toml", "elbow3r.toml"] {
+        let r = robot::load(&data_path(f)).unwrap();
+        let rep = scan_robot(&r, &torus_settings(1e-4, 300, 192)).unwrap();
+        assert_eq!(rep.verdict, Verdict::NonCuspidal, "{f}: {}", rep.verdict_reason);
+        assert_eq!(rep.margin_eps_tried, [1e-4, 1e-5, 1e-6], "{f}");
+        assert!(rep.margin.is_none() && rep.margin_eps.is_none() && rep.margin_witness.is_none(), "{f}");
+        assert!(!rep.cuspidal && rep.cusp.as_ref().unwrap().cusps.is_empty(), "{f}");
+    }
+}
+
+/// Issue 16.1: cusps but no witness at the smallest eps tried is `undecided`, never a silent
+/// `non-cuspidal`: the near-C1 robot with a ladder stopped at 1e-4 (`margin_eps_min`), above
+/// its margin.
+#[test]
+fn margin_search_too_short_is_undecided() {
+    use cuspidal::scan::robot_scan::Verdict;
+    let r = near_c1_robot();
+    let s = ScanSettings { margin_eps_min: 1e-4, ..torus_settings(1e-3, 300, 192) };
+    let rep = scan_robot(&r, &s).unwrap();
+    assert_eq!(rep.verdict, Verdict::Undecided, "{}", rep.verdict_reason);
+    assert_eq!(rep.margin_eps_tried, [1e-3, 1e-4]);
+    assert!(rep.margin.is_none() && rep.margin_witness.is_none() && !rep.cuspidal);
+    assert!(
+        rep.verdict_reason.contains("cusp point") && rep.verdict_reason.contains("1e-4"),
+        "{}",
+        rep.verdict_reason
+    );
+    let v = serde_json::to_value(&rep).unwrap();
+    assert_eq!((v["verdict"].as_str(), v["margin"].is_null()), (Some("undecided"), true));
+}
+
 /// 6R robots inside their joint limits (eps 1e-3): UR10 and Jaco j2s6 are not cuspidal, the
 /// CRX-10iA/L and Jaco j2n6 are (verified witness: two IKS of one pose joined by a densely
 /// re-checked path). Small maps and few poses keep it fast.
 #[test]
 fn six_r_scans_inside_limits() {
-    let mut s = ScanSettings { poses: 40, ..ScanSettings::default() };
+    use cuspidal::scan::robot_scan::Verdict;
+    // The margin search stops at 1e-4 here (each eps costs a 6R map; the default goes to 1e-6).
+    let mut s = ScanSettings { poses: 40, margin_eps_min: 1e-4, ..ScanSettings::default() };
     s.aspects.resolution = vec![16];
     for (name, cuspidal) in [("ur10", false), ("jaco2s6", false), ("crx10ial", true), ("jaco2n6", true)] {
         let r = robot::bundled(name).unwrap();
         let rep = scan_robot(&r, &s).unwrap();
         assert_eq!(rep.cuspidal, cuspidal, "{name}: {:?}", rep.notes);
+        // The verdict as eps -> 0, with a margin when cuspidal.
+        if cuspidal {
+            assert_eq!(rep.verdict, Verdict::Cuspidal, "{name}: {}", rep.verdict_reason);
+            assert!(rep.margin.unwrap() >= rep.eps, "{name}: margin {:?}", rep.margin);
+            let w = rep.margin_witness.as_ref().unwrap();
+            assert!(w.path.iter().all(|q| r.within_limits(q)), "{name}: margin path leaves the limits");
+            assert_margin_witness_rechecks(&r, &rep);
+        } else {
+            assert_eq!(rep.verdict, Verdict::NonCuspidal, "{name}: {}", rep.verdict_reason);
+            assert_eq!((rep.margin, rep.margin_eps_tried.as_slice()), (None, &[1e-3, 1e-4][..]), "{name}");
+        }
         if let Some(w) = &rep.witness {
             assert!(w.min_mu >= rep.eps, "{name}: witness path min mu {}", w.min_mu);
             let ta = cuspidal::kinematics::fk(&r, &w.q_a);
@@ -613,4 +735,54 @@ fn unbuildable_first_member_is_an_error_row_not_an_abort() {
     assert_eq!(t.rows.len(), 3);
     assert!(t.rows[&0][2].starts_with("error:") && t.rows[&0][2].contains("a2"), "{:?}", t.rows[&0]);
     assert!(!t.rows[&1][2].starts_with("error:"), "{:?}", t.rows[&1]);
+}
+
+/// Issue 16.1: a sweep carries `verdict`, `margin` and `margin_eps` after the older columns
+/// (whose positions stay), never `non-cuspidal` against a cuspidal cusp verdict, every margin
+/// `>= margin_eps > 0`; `plot-sweep --color margin` draws them and counts the margins.
+#[test]
+fn sweep_margin_columns_and_margin_map() {
+    let dir = temp_dir("scan-margin");
+    let fam = write_family(&dir, 3); // 12 robots
+    let csv = dir.join("m.csv");
+    let (c, _, e) =
+        run_cli(&[&["sweep", fam.to_str().unwrap(), "--out", csv.to_str().unwrap()], SWEEP_FLAGS].concat());
+    assert_eq!(c, 0, "{e}");
+    let t = read_table(&csv).unwrap();
+    let n = t.header.len();
+    assert_eq!(t.header[n - 3..], ["verdict", "margin", "margin_eps"], "{:?}", t.header);
+    assert_eq!(t.header[n - 4], "seconds", "the older columns keep their positions");
+    let col = |name: &str| t.header.iter().position(|h| h == name).unwrap();
+    let (kv, km, ke, kc) = (col("verdict"), col("margin"), col("margin_eps"), col("cuspidal_cusps"));
+    let mut cuspidal = 0;
+    for row in t.rows.values() {
+        assert!(["cuspidal", "non-cuspidal", "undecided"].contains(&row[kv].as_str()), "{row:?}");
+        assert!(!(row[kc] == "true" && row[kv] == "non-cuspidal"), "silent non-cuspidal: {row:?}");
+        if row[kv] == "cuspidal" {
+            cuspidal += 1;
+            let (m, e): (f64, f64) = (row[km].parse().unwrap(), row[ke].parse().unwrap());
+            assert!(e > 0.0 && m >= e, "{row:?}");
+        } else {
+            assert!(row[km].is_empty() && row[ke].is_empty(), "{row:?}");
+        }
+    }
+    assert!(cuspidal > 0 && cuspidal < 12, "the family straddles the boundary: {cuspidal} cuspidal");
+    let png = dir.join("margin.png");
+    let (c, o, e) = run_cli(&[
+        "plot-sweep",
+        csv.to_str().unwrap(),
+        "--x",
+        "a2",
+        "--y",
+        "a3",
+        "--color",
+        "margin",
+        "--png",
+        png.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(c, 0, "{e}");
+    let v: serde_json::Value = serde_json::from_str(&o).unwrap();
+    assert_eq!((v["drawn"].as_u64(), v["with_margin"].as_u64()), (Some(12), Some(cuspidal)));
+    assert!(png.exists());
 }

@@ -740,6 +740,22 @@ pub struct PlotSweepArgs {
     /// Print a summary object (JSON) on stdout: the PNG, robots drawn, agreement.
     #[arg(long)]
     pub json: bool,
+    /// Colour by `verdicts` (map and cusp verdicts, disagreements crossed) or by `margin`
+    /// (log10 of the cuspidality margin of the cuspidal robots; non-cuspidal and undecided
+    /// robots in greys; needs the sweep's `verdict` and `margin` columns).
+    #[arg(long, default_value = "verdicts", value_parser = ["verdicts", "margin"])]
+    pub color: String,
+}
+
+/// `plot-sweep --color margin --json`: what the margin map drew.
+#[derive(serde::Serialize, serde::Deserialize, Debug)]
+pub struct MarginMapSummary {
+    /// The PNG written.
+    pub png: PathBuf,
+    /// Robots drawn.
+    pub drawn: usize,
+    /// Robots drawn with a margin (verdict `cuspidal`).
+    pub with_margin: usize,
 }
 
 pub fn plot_sweep_cmd(a: PlotSweepArgs) -> Result<ExitCode> {
@@ -751,6 +767,15 @@ pub fn plot_sweep_cmd(a: PlotSweepArgs) -> Result<ExitCode> {
         filter.push((k.trim().to_string(), v));
     }
     let title = a.title.clone().unwrap_or_else(|| table.family.clone());
+    if a.color == "margin" {
+        let (drawn, with_margin) =
+            cuspidal::plot::sweep::margin_map(&a.png, &table, &a.x, &a.y, &filter, &title)?;
+        eprintln!("margin map of {drawn} robots ({with_margin} with a margin) in {}", a.png.display());
+        if a.json {
+            print_json(&serde_json::to_value(MarginMapSummary { png: a.png.clone(), drawn, with_margin })?)?;
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
     let (drawn, agree) =
         cuspidal::plot::sweep::classification_map(&a.png, &table, &a.x, &a.y, &filter, &title)?;
     eprintln!("classification map of {drawn} robots ({agree} agree) in {}", a.png.display());

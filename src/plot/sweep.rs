@@ -190,3 +190,172 @@ pub fn classification_map(
     })?;
     Ok((pts.len(), agree))
 }
+
+/// Viridis colour map at `t` in [0, 1] (piecewise linear through 6 anchors).
+fn viridis(t: f64) -> RGBColor {
+    const A: [(f64, f64, f64); 6] = [
+        (68.0, 1.0, 84.0),
+        (65.0, 68.0, 135.0),
+        (42.0, 120.0, 142.0),
+        (34.0, 168.0, 132.0),
+        (122.0, 209.0, 81.0),
+        (253.0, 231.0, 37.0),
+    ];
+    let x = t.clamp(0.0, 1.0) * (A.len() - 1) as f64;
+    let k = (x.floor() as usize).min(A.len() - 2);
+    let f = x - k as f64;
+    let c = |a: f64, b: f64| (a + f * (b - a)).round() as u8;
+    RGBColor(c(A[k].0, A[k + 1].0), c(A[k].1, A[k + 1].1), c(A[k].2, A[k + 1].2))
+}
+
+/// Draw the cuspidality-margin map of `table` over parameters `x` and `y` into `path` (PNG,
+/// 1240 x 860 px): one cell per robot, cuspidal robots coloured by `log10(margin)` (the
+/// `margin` column: best min `s det(D J)` along a verified witness path, units of eps) on a
+/// viridis scale over whole decades, `non-cuspidal` light grey, `undecided` dark grey with a
+/// cross, failed rows pink. `filter` as in [`classification_map`].
+///
+/// Returns the number of robots drawn and the number with a margin.
+///
+/// # Errors
+/// [`PlotError::Input`] when a column is missing (a sweep CSV written before the margin
+/// search has no `verdict`/`margin` columns), a value is not a number, or the rows do not
+/// lie on an `x` by `y` grid.
+pub fn margin_map(
+    path: &Path,
+    table: &SweepTable,
+    x: &str,
+    y: &str,
+    filter: &[(String, f64)],
+    title: &str,
+) -> Result<(usize, usize), PlotError> {
+    let pos = |name: &str| {
+        table.header.iter().position(|h| h == name).ok_or_else(|| {
+            PlotError::Input(format!("no column `{name}` (columns: {})", table.header.join(", ")))
+        })
+    };
+    let (kx, ky, kv, km) = (pos(x)?, pos(y)?, pos("verdict")?, pos("margin")?);
+    let kf: Vec<(usize, f64)> =
+        filter.iter().map(|(n, v)| pos(n).map(|k| (k, *v))).collect::<Result<_, _>>()?;
+    let num = |s: &str| s.parse::<f64>().map_err(|_| PlotError::Input(format!("`{s}` is not a number")));
+    // (x, y, class) with class Some(margin) for cuspidal, None + verdict otherwise.
+    let mut pts: Vec<(f64, f64, Result<f64, &str>)> = Vec::new();
+    for row in table.rows.values() {
+        if !kf.iter().all(|&(k, v)| num(&row[k]).is_ok_and(|x| (x - v).abs() <= 1e-9 * v.abs().max(1.0))) {
+            continue;
+        }
+        let class = match (row[kv].as_str(), row[km].as_str()) {
+            ("cuspidal", m) => Ok(num(m)?),
+            ("non-cuspidal", _) => Err("non-cuspidal"),
+            ("undecided", _) => Err("undecided"),
+            _ => Err("error"),
+        };
+        pts.push((num(&row[kx])?, num(&row[ky])?, class));
+    }
+    if pts.is_empty() {
+        return Err(PlotError::Input("no rows to draw".into()));
+    }
+    let mut xs: Vec<f64> = pts.iter().map(|p| p.0).collect();
+    let mut ys: Vec<f64> = pts.iter().map(|p| p.1).collect();
+    for v in [&mut xs, &mut ys] {
+        v.sort_by(|a, b| a.total_cmp(b));
+        v.dedup_by(|a, b| (*a - *b).abs() < 1e-12);
+    }
+    if xs.len() * ys.len() < pts.len() {
+        return Err(PlotError::Input(format!(
+            "{} rows on a {} x {} grid: other parameters vary too (filter them with --where)",
+            pts.len(),
+            xs.len(),
+            ys.len()
+        )));
+    }
+    let logs: Vec<f64> =
+        pts.iter().filter_map(|p| p.2.ok()).filter(|m| *m > 0.0).map(|m| m.log10()).collect();
+    let with_margin = logs.len();
+    let lo = logs.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = logs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let (lo, hi) = if with_margin == 0 { (-6.0, -3.0) } else { (lo.floor(), hi.ceil().max(lo.floor() + 1.0)) };
+    let colour = |c: &Result<f64, &str>| match c {
+        Ok(m) if *m > 0.0 => viridis((m.log10() - lo) / (hi - lo)),
+        Ok(_) => viridis(0.0),
+        Err("non-cuspidal") => RGBColor(225, 225, 225),
+        Err("undecided") => RGBColor(70, 70, 70),
+        Err(_) => RGBColor(240, 150, 200),
+    };
+    let spacing = |v: &[f64]| if v.len() > 1 { (v[v.len() - 1] - v[0]) / (v.len() - 1) as f64 } else { 1.0 };
+    let (hx, hy) = (spacing(&xs) / 2.0, spacing(&ys) / 2.0);
+    let xr = (xs[0] - hx)..(xs[xs.len() - 1] + hx);
+    let yr = (ys[0] - hy)..(ys[ys.len() - 1] + hy);
+    let count = |name: &str| pts.iter().filter(|p| p.2 == Err(name)).count();
+    let font = |s: u32| ("sans-serif", s).into_font();
+    let e = |e: &dyn std::fmt::Debug| format!("{e:?}");
+    write_png(path, 1240, 860, |root| {
+        let (left, right) = root.split_horizontally(860);
+        let mut chart = super::value_chart(&left, title, (x, xr.clone()), (y, yr.clone()))?;
+        chart
+            .draw_series(pts.iter().map(|(px, py, c)| {
+                Rectangle::new([(px - hx, py - hy), (px + hx, py + hy)], colour(c).filled())
+            }))
+            .map_err(|x| e(&x))?;
+        for (px, py, c) in &pts {
+            if *c == Err("undecided") {
+                for (a, b) in [((-1.0, -1.0), (1.0, 1.0)), ((-1.0, 1.0), (1.0, -1.0))] {
+                    chart
+                        .draw_series(std::iter::once(PathElement::new(
+                            vec![(px + 0.6 * hx * a.0, py + 0.6 * hy * a.1), (px + 0.6 * hx * b.0, py + 0.6 * hy * b.1)],
+                            WHITE.stroke_width(2),
+                        )))
+                        .map_err(|x| e(&x))?;
+                }
+            }
+        }
+        right.draw(&Text::new("log10(margin)", (10, 30), font(22))).map_err(|x| e(&x))?;
+        // Colour bar: 300 px from hi (top) to lo (bottom), a label per decade.
+        let (top, h) = (70i32, 300i32);
+        for k in 0..h {
+            let t = 1.0 - k as f64 / (h - 1) as f64;
+            right
+                .draw(&Rectangle::new([(10, top + k), (40, top + k + 1)], viridis(t).filled()))
+                .map_err(|x| e(&x))?;
+        }
+        let decades = (hi - lo).round() as i32;
+        for d in 0..=decades {
+            let yy = top + ((h - 1) as f64 * (1.0 - d as f64 / decades as f64)) as i32;
+            right
+                .draw(&Text::new(format!("1e{}", lo as i32 + d), (50, yy - 7), font(14)))
+                .map_err(|x| e(&x))?;
+        }
+        let mut yy = top + h + 30;
+        for (name, c) in [
+            ("cuspidal (margin)", None),
+            ("non-cuspidal", Some(Err("non-cuspidal"))),
+            ("undecided (cusps, no witness)", Some(Err("undecided"))),
+            ("error", Some(Err("error"))),
+        ] {
+            let n = match c {
+                None => pts.iter().filter(|p| p.2.is_ok()).count(),
+                Some(Err(k)) => count(k),
+                Some(Ok(_)) => 0,
+            };
+            if n == 0 {
+                continue;
+            }
+            let fill = c.map(|c| colour(&c)).unwrap_or(viridis(0.5));
+            right.draw(&Rectangle::new([(10, yy), (40, yy + 18)], fill.filled())).map_err(|x| e(&x))?;
+            right.draw(&Text::new(format!("{name} ({n})"), (50, yy), font(14))).map_err(|x| e(&x))?;
+            yy += 28;
+        }
+        yy += 10;
+        let mut lines = vec![
+            format!("{} robots, {}x{} grid", pts.len(), xs.len(), ys.len()),
+            "margin: best min s det(DJ) along".to_string(),
+            "a verified witness path (units of eps)".to_string(),
+        ];
+        lines.extend(filter.iter().map(|(n, v)| format!("{n} = {v}")));
+        for line in lines {
+            right.draw(&Text::new(line, (10, yy), font(15))).map_err(|x| e(&x))?;
+            yy += 22;
+        }
+        Ok(())
+    })?;
+    Ok((pts.len(), with_margin))
+}

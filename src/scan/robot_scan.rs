@@ -309,8 +309,9 @@ pub struct ScanReport {
     pub refinements: usize,
     /// Grid cells per relevant joint of the map the verdict comes from.
     pub resolution: Vec<usize>,
-    /// Witness candidates whose path failed its dense re-check, over all passes (a grid
-    /// "leak": the coarse map joined two regions that a singularity separates).
+    /// Witness candidates whose path failed its dense re-check before the first verified one,
+    /// over all passes at the user's `eps` (a grid "leak": the coarse map joined two regions
+    /// that a singularity separates).
     pub rejected_candidates: usize,
     /// Wall time (s).
     pub seconds: f64,
@@ -907,6 +908,39 @@ mod tests {
             let e = s.validate().unwrap_err().to_string();
             assert!(e.contains(field), "`{e}` does not name `{field}`");
         }
+    }
+
+    /// The margin-search settings: refused out of range with the field named (a factor of 1
+    /// or a ladder of millions of eps values would never end), loaded from TOML, and the
+    /// ladder goes by decades from the user's eps down to `margin_eps_min`.
+    #[test]
+    fn margin_settings_validate_load_and_ladder() {
+        let ok = ScanSettings::default();
+        assert_eq!(ok.margin_ladder(), [1e-3, 1e-4, 1e-5, 1e-6]);
+        let cases: [(ScanSettings, &str); 7] = [
+            (ScanSettings { margin_factor: 1.0, ..ok.clone() }, "margin_factor"),
+            (ScanSettings { margin_factor: 0.0, ..ok.clone() }, "margin_factor"),
+            (ScanSettings { margin_factor: f64::NAN, ..ok.clone() }, "margin_factor"),
+            (ScanSettings { margin_factor: 0.999, ..ok.clone() }, "margin_factor"),
+            (ScanSettings { margin_eps_min: 0.0, ..ok.clone() }, "margin_eps_min"),
+            (ScanSettings { margin_eps_min: f64::INFINITY, ..ok.clone() }, "margin_eps_min"),
+            (ScanSettings { margin_paths: 0, ..ok.clone() }, "margin_paths"),
+        ];
+        for (s, field) in cases {
+            let e = s.validate().unwrap_err().to_string();
+            assert!(e.contains(field), "`{e}` does not name `{field}`");
+        }
+        let s: ScanSettings =
+            toml::from_str("margin_eps_min = 1e-5\nmargin_factor = 0.5\n[aspects]\neps = 1e-4\n").unwrap();
+        assert!(s.validate().is_ok());
+        assert_eq!(s.margin_ladder(), [1e-4, 5e-5, 2.5e-5, 1.25e-5]);
+        // Off: the user's eps alone (also for eps = 0).
+        let off = ScanSettings { margin_eps_min: 1e-3, ..ok.clone() };
+        assert_eq!(off.margin_ladder(), [1e-3]);
+        let mut zero = ok.clone();
+        zero.aspects.eps = 0.0;
+        assert_eq!(zero.margin_ladder(), [0.0]);
+        assert!(toml::from_str::<ScanSettings>("margin_eps = 1e-5\n").is_err(), "unknown field accepted");
     }
     use crate::kinematics::scaled_det;
     use crate::robot::bundled;
