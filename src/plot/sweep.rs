@@ -273,7 +273,8 @@ pub fn margin_map(
     let with_margin = logs.len();
     let lo = logs.iter().copied().fold(f64::INFINITY, f64::min);
     let hi = logs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    let (lo, hi) = if with_margin == 0 { (-6.0, -3.0) } else { (lo.floor(), hi.ceil().max(lo.floor() + 1.0)) };
+    let (lo, hi) =
+        if with_margin == 0 { (-6.0, -3.0) } else { (lo.floor(), hi.ceil().max(lo.floor() + 1.0)) };
     let colour = |c: &Result<f64, &str>| match c {
         Ok(m) if *m > 0.0 => viridis((m.log10() - lo) / (hi - lo)),
         Ok(_) => viridis(0.0),
@@ -301,7 +302,10 @@ pub fn margin_map(
                 for (a, b) in [((-1.0, -1.0), (1.0, 1.0)), ((-1.0, 1.0), (1.0, -1.0))] {
                     chart
                         .draw_series(std::iter::once(PathElement::new(
-                            vec![(px + 0.6 * hx * a.0, py + 0.6 * hy * a.1), (px + 0.6 * hx * b.0, py + 0.6 * hy * b.1)],
+                            vec![
+                                (px + 0.6 * hx * a.0, py + 0.6 * hy * a.1),
+                                (px + 0.6 * hx * b.0, py + 0.6 * hy * b.1),
+                            ],
                             WHITE.stroke_width(2),
                         )))
                         .map_err(|x| e(&x))?;

@@ -129,7 +129,7 @@ fn best_column(robot: &Robot, x: &Vector2<f64>) -> usize {
     let j = jacobian(robot, &[0.0, x[0], x[1]]);
     let j3: Matrix3<f64> = j.fixed_view::<3, 3>(0, 0).into_owned();
     let a = adj3(&j3);
-    (0..3).max_by(|&p, &q| a.column(p).norm().partial_cmp(&a.column(q).norm()).unwrap()).unwrap()
+    (0..3).max_by(|&p, &q| a.column(p).norm().total_cmp(&a.column(q).norm())).unwrap()
 }
 
 fn newton(robot: &Robot, start: Vector2<f64>, tol: f64) -> Option<Vector2<f64>> {
@@ -311,7 +311,7 @@ pub fn find_cusps(robot: &Robot, settings: &CuspSettings) -> Option<CuspVerdict>
             cusps.push([r[0], r[1]]);
         }
     }
-    cusps.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    cusps.sort_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
     let genericity = genericity(robot);
     Some(CuspVerdict { cuspidal: !cusps.is_empty(), cusps, genericity })
 }

@@ -400,7 +400,12 @@ struct SolvedPose {
     all: Vec<ik::IkSolution>,
 }
 
-fn solve_pose(robot: &Robot, domain: Domain, sample: Vec<f64>, settings: &ScanSettings) -> Option<SolvedPose> {
+fn solve_pose(
+    robot: &Robot,
+    domain: Domain,
+    sample: Vec<f64>,
+    settings: &ScanSettings,
+) -> Option<SolvedPose> {
     let t = kinematics::fk(robot, &sample);
     let target = match robot.task {
         Task::Position => Target::Position(t.pos),
@@ -429,7 +434,10 @@ fn solve_target(
 
 /// Every IKS located in `map`: (largest number of distinct IKS in one component, a pair of
 /// distinct IKS in one component if any).
-fn share_components(map: &dyn AspectMap, all: &[ik::IkSolution]) -> (usize, Option<(Vec<f64>, Vec<f64>, u32)>) {
+fn share_components(
+    map: &dyn AspectMap,
+    all: &[ik::IkSolution],
+) -> (usize, Option<(Vec<f64>, Vec<f64>, u32)>) {
     // Ordered by component id: the pair (and so the witness) does not depend on hashing.
     let mut by_comp: BTreeMap<u32, Vec<usize>> = BTreeMap::new();
     for (k, s) in all.iter().enumerate() {
