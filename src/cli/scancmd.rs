@@ -206,6 +206,11 @@ fn scan_png(robot: &Robot, s: &ScanSettings, rep: &ScanReport, png: &Path) -> Re
             map.components().iter().filter(|c| c.sign < 0).count()
         ),
         format!("verdict: {}", if rep.cuspidal { "cuspidal" } else { "no nonsingular change" }),
+        format!(
+            "eps -> 0: {}{}",
+            rep.verdict,
+            rep.margin.map(|m| format!(", margin {m:.2e}")).unwrap_or_default()
+        ),
     ];
     let fig = WorkspaceFigure {
         title: format!("Scan of {}: IKS per aspect", robot.name),
@@ -231,7 +236,19 @@ fn print_report(r: &ScanReport) {
         "IKS              up to {} per pose, up to {} in one aspect; histogram {:?}",
         r.max_iks, r.max_iks_per_aspect, r.iks_histogram
     );
-    println!("verdict (map)    {}", if r.cuspidal { "CUSPIDAL" } else { "no nonsingular change found" });
+    println!(
+        "verdict (map)    {} at eps {:e}",
+        if r.cuspidal { "CUSPIDAL" } else { "no nonsingular change found" },
+        r.eps
+    );
+    println!(
+        "verdict (eps->0) {}{}; {}",
+        r.verdict.to_string().to_uppercase(),
+        r.margin.map(|m| format!(", margin {m:.3e}")).unwrap_or_default(),
+        r.verdict_reason
+    );
+    let tried: Vec<String> = r.margin_eps_tried.iter().map(|e| format!("{e:e}")).collect();
+    println!("margin search    eps tried {}", tried.join(", "));
     if let Some(w) = &r.witness {
         println!(
             "witness          pose at {}, IKS {} and {} in component {}",
@@ -324,9 +341,11 @@ fn print_plan(plan: Option<&WitnessPlan>) {
     };
     let r = &p.result;
     println!(
-        "plan (AMC)       {}: T = {} s (guess {} s), {} QPs, {:.1} ms, N = {}, eps = {:e}",
+        "plan (AMC)       {}: T = {} s (T_transcription {} s, {} rounds; guess {} s), {} QPs, {:.1} ms, N = {}, eps = {:e}",
         r.status.as_str(),
         r.t.map(|t| format!("{t:.4}")).unwrap_or_else(|| "-".into()),
+        r.t_transcription.map(|t| format!("{t:.4}")).unwrap_or_else(|| "-".into()),
+        r.tightening_rounds,
         r.t_guess.map(|t| format!("{t:.4}")).unwrap_or_else(|| "-".into()),
         r.iterations,
         r.solve_ms,
@@ -465,6 +484,9 @@ pub const SWEEP_COLUMNS: &[&str] = &[
     "refinements",
     "mode",
     "seconds",
+    "verdict",
+    "margin",
+    "margin_eps",
 ];
 
 /// One sweep row from a scan report.
@@ -488,6 +510,9 @@ pub fn sweep_row(rep: &ScanReport) -> Row {
         rep.refinements.to_string(),
         rep.mode.to_string(),
         format!("{:.4}", rep.seconds),
+        rep.verdict.to_string(),
+        rep.margin.map(|m| format!("{m:.4e}")).unwrap_or_default(),
+        rep.margin_eps.map(|e| format!("{e:e}")).unwrap_or_default(),
     ];
     SWEEP_COLUMNS.iter().zip(vals).map(|(k, v)| (k.to_string(), v)).collect()
 }
@@ -717,6 +742,22 @@ pub struct PlotSweepArgs {
     /// Print a summary object (JSON) on stdout: the PNG, robots drawn, agreement.
     #[arg(long)]
     pub json: bool,
+    /// Colour by `verdicts` (map and cusp verdicts, disagreements crossed) or by `margin`
+    /// (log10 of the cuspidality margin of the cuspidal robots; non-cuspidal and undecided
+    /// robots in greys; needs the sweep's `verdict` and `margin` columns).
+    #[arg(long, default_value = "verdicts", value_parser = ["verdicts", "margin"])]
+    pub color: String,
+}
+
+/// `plot-sweep --color margin --json`: what the margin map drew.
+#[derive(serde::Serialize, serde::Deserialize, Debug)]
+pub struct MarginMapSummary {
+    /// The PNG written.
+    pub png: PathBuf,
+    /// Robots drawn.
+    pub drawn: usize,
+    /// Robots drawn with a margin (verdict `cuspidal`).
+    pub with_margin: usize,
 }
 
 pub fn plot_sweep_cmd(a: PlotSweepArgs) -> Result<ExitCode> {
@@ -728,6 +769,15 @@ pub fn plot_sweep_cmd(a: PlotSweepArgs) -> Result<ExitCode> {
         filter.push((k.trim().to_string(), v));
     }
     let title = a.title.clone().unwrap_or_else(|| table.family.clone());
+    if a.color == "margin" {
+        let (drawn, with_margin) =
+            cuspidal::plot::sweep::margin_map(&a.png, &table, &a.x, &a.y, &filter, &title)?;
+        eprintln!("margin map of {drawn} robots ({with_margin} with a margin) in {}", a.png.display());
+        if a.json {
+            print_json(&serde_json::to_value(MarginMapSummary { png: a.png.clone(), drawn, with_margin })?)?;
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
     let (drawn, agree) =
         cuspidal::plot::sweep::classification_map(&a.png, &table, &a.x, &a.y, &filter, &title)?;
     eprintln!("classification map of {drawn} robots ({agree} agree) in {}", a.png.display());
