@@ -4,7 +4,7 @@
 //! At a configuration `q` solving the target, a rank-deficient Jacobian (`sigma_min <=
 //! RANK_TOL sigma_max`) has a null direction `n`. The component through `q` is
 //! positive-dimensional when moving along `n` by [`STEP`] rad and re-polishing on the full pose
-//! equations gives a point that still solves the target, has moved along `n` (not back to `q`)
+//! equations gives a point that still solves the target to 1e-13, has moved along `n` (not back to `q`)
 //! and is rank-deficient there too. The moving joints are those with `|n_k| > 0.05`; two moving
 //! joints with `n_i = -n_j` (resp. `n_i = n_j`) give the relation `q_i + q_j = c` (resp.
 //! `q_i - q_j = c`), e.g. aligned wrist axes.
@@ -21,6 +21,8 @@ const RANK_TOL: f64 = 1e-10;
 pub const STEP: f64 = 0.01;
 /// A joint moves along a component when its null-direction entry exceeds this.
 const MOVING: f64 = 0.05;
+/// Residual (m / rad) the re-polished point on a component must reach.
+const VERIFY_RESIDUAL: f64 = 1e-13;
 /// Joint-value tolerance (rad) of [`Continuum::contains`].
 const CONTAINS_TOL: f64 = 1e-5;
 
@@ -103,6 +105,10 @@ fn null_directions(robot: &Robot, q: &[f64]) -> Vec<Vec<f64>> {
 
 /// The positive-dimensional component through the solution `q` (rad) of `target`, if any.
 pub fn continuum_at(robot: &Robot, target: &Target, q: &[f64], settings: &IkSettings) -> Option<Continuum> {
+    // On a component every point solves the target to rounding; a pose just off it (isolated
+    // solutions on a nearly continuous curve) leaves a residual of the size of the offset.
+    let tight = IkSettings { tol_residual: VERIFY_RESIDUAL, max_polish_iter: 100, ..settings.clone() };
+    let settings = &tight;
     for n in null_directions(robot, q) {
         for sgn in [1.0, -1.0] {
             let mut q2: Vec<f64> = q.iter().zip(&n).map(|(a, b)| a + sgn * STEP * b).collect();
