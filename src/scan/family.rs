@@ -210,9 +210,10 @@ impl Family {
             for (k, r) in ff.grid.iter().enumerate() {
                 total = match total.checked_mul(r.steps) {
                     Some(t) if t <= MAX_FAMILY_SIZE => t,
-                    _ => return Err(invalid(
-                        &format!("grid[{k}].steps"),
-                        format!(
+                    _ => {
+                        return Err(invalid(
+                            &format!("grid[{k}].steps"),
+                            format!(
                             "the grid has more than {MAX_FAMILY_SIZE} members (the most a family may have; \
                                  members are held in memory, about {:.0} MB for this grid): {}; \
                                  split it into several family files or use fewer steps",
@@ -221,7 +222,8 @@ impl Family {
                                 / 1e6,
                             ff.grid.iter().map(|r| r.steps.to_string()).collect::<Vec<_>>().join(" x ")
                         ),
-                    )),
+                        ))
+                    }
                 };
             }
             let mut members = Vec::with_capacity(total);
