@@ -786,3 +786,54 @@ fn sweep_margin_columns_and_margin_map() {
     assert_eq!((v["drawn"].as_u64(), v["with_margin"].as_u64()), (Some(12), Some(cuspidal)));
     assert!(png.exists());
 }
+
+/// `plot-sweep` on a CSV whose parameter column holds `NaN` or `inf` (hand-edited) is exit 2
+/// naming the value, at once (issue 15.10: it panicked on NaN and hung on inf).
+#[test]
+fn plot_sweep_refuses_non_finite_parameters() {
+    let dir = temp_dir("scan-nanplot");
+    let merged = concat!(env!("CARGO_MANIFEST_DIR"), "/results/slurm/merged.csv");
+    let text = std::fs::read_to_string(merged).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    let k = lines[1].split(',').position(|h| h == "a2").unwrap();
+    for bad in ["NaN", "inf", "-inf"] {
+        let mut out = vec![lines[0].to_string(), lines[1].to_string()];
+        for (i, l) in lines[2..].iter().enumerate() {
+            let mut c: Vec<String> = l.split(',').map(str::to_string).collect();
+            if i == 3 {
+                c[k] = bad.to_string();
+            }
+            out.push(c.join(","));
+        }
+        let csv = dir.join("bad.csv");
+        std::fs::write(&csv, out.join("\n") + "\n").unwrap();
+        let png = dir.join("bad.png");
+        let t0 = std::time::Instant::now();
+        let (c, _, e) = run_cli(&[
+            "plot-sweep",
+            csv.to_str().unwrap(),
+            "--x",
+            "a2",
+            "--y",
+            "a3",
+            "--png",
+            png.to_str().unwrap(),
+        ]);
+        assert_eq!(c, 2, "{bad}: {e}");
+        assert!(e.contains(&format!("`{bad}`")) && e.contains("finite"), "{bad}: {e}");
+        assert!(t0.elapsed().as_secs() < 10 && !png.exists());
+    }
+    let (c, _, e) = run_cli(&[
+        "plot-sweep",
+        merged,
+        "--x",
+        "a2",
+        "--y",
+        "a3",
+        "--where",
+        "d2=nan",
+        "--png",
+        dir.join("w.png").to_str().unwrap(),
+    ]);
+    assert_eq!(c, 2, "{e}");
+}

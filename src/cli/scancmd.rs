@@ -765,7 +765,7 @@ pub fn plot_sweep_cmd(a: PlotSweepArgs) -> Result<ExitCode> {
     let mut filter = Vec::new();
     for f in &a.filter {
         let (k, v) = f.split_once('=').with_context(|| format!("--where `{f}`: expected PARAM=VALUE"))?;
-        let v: f64 = v.trim().parse().with_context(|| format!("--where `{f}`: `{v}` is not a number"))?;
+        let v = cuspidal::math::parse_number(v).map_err(|why| anyhow::anyhow!("--where `{f}`: {why}"))?;
         filter.push((k.trim().to_string(), v));
     }
     let title = a.title.clone().unwrap_or_else(|| table.family.clone());

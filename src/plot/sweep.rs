@@ -89,6 +89,16 @@ pub fn param_axis_label(name: &str) -> String {
     }
 }
 
+/// A parameter value of a sweep CSV: a finite number (a hand-edited `NaN` or `inf` would make
+/// the map's axes undefined), else an input error naming the value.
+fn finite_value(s: &str) -> Result<f64, PlotError> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() => Ok(v),
+        Ok(_) => Err(PlotError::Input(format!("`{s}` is not a finite number"))),
+        Err(_) => Err(PlotError::Input(format!("`{s}` is not a number"))),
+    }
+}
+
 /// Draw the classification map of `table` over parameters `x` and `y` (column names) into
 /// `path` (PNG, 1200 px wide). Rows whose other parameters differ from `filter` (name, value)
 /// pairs are left out; without a filter, every row must differ only in `x` and `y`.
@@ -110,7 +120,7 @@ pub fn classification_map(
     let (kx, ky) = (pos(x)?, pos(y)?);
     let kf: Vec<(usize, f64)> =
         filter.iter().map(|(n, v)| pos(n).map(|k| (k, *v))).collect::<Result<_, _>>()?;
-    let num = |s: &str| s.parse::<f64>().map_err(|_| PlotError::Input(format!("`{s}` is not a number")));
+    let num = finite_value;
     let mut pts = Vec::new();
     for row in table.rows.values() {
         let mut keep = true;
@@ -129,7 +139,7 @@ pub fn classification_map(
     let mut xs: Vec<f64> = pts.iter().map(|p| p.0).collect();
     let mut ys: Vec<f64> = pts.iter().map(|p| p.1).collect();
     for v in [&mut xs, &mut ys] {
-        v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        v.sort_by(f64::total_cmp);
         v.dedup_by(|a, b| (*a - *b).abs() < 1e-12);
     }
     if xs.len() * ys.len() < pts.len() {
@@ -257,7 +267,7 @@ pub fn margin_map(
     let (kx, ky, kv, km) = (pos(x)?, pos(y)?, pos("verdict")?, pos("margin")?);
     let kf: Vec<(usize, f64)> =
         filter.iter().map(|(n, v)| pos(n).map(|k| (k, *v))).collect::<Result<_, _>>()?;
-    let num = |s: &str| s.parse::<f64>().map_err(|_| PlotError::Input(format!("`{s}` is not a number")));
+    let num = finite_value;
     // (x, y, class) with class Some(margin) for cuspidal, None + verdict otherwise.
     let mut pts: Vec<(f64, f64, Result<f64, &str>)> = Vec::new();
     for row in table.rows.values() {
