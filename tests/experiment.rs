@@ -460,3 +460,14 @@ fn plan_pair_across_a_singularity_says_why_in_plain_words() {
     assert!(o.contains("opposite det J signs") && o.contains("no singularity-free motion exists"), "{o}");
     assert!(!o.contains("Some(") && !o.contains("None") && !o.contains("Singularity at node"), "{o}");
 }
+
+/// `plan amc` from a configuration whose pose has no other IKS of its det J sign says why there
+/// is nothing to plan (exit 1), instead of an empty table.
+#[test]
+fn plan_amc_without_candidates_says_why() {
+    use super::common::run_cli;
+    let (c, o, e) = run_cli(&["plan", "amc", "orth3r", "--q0", "0,0,0"]);
+    assert_eq!(c, 1, "{e}");
+    assert!(o.contains("no candidate pairs") && o.contains("opposite det J sign"), "{o}");
+    assert!(o.contains("pairs by status: none"), "{o}");
+}

@@ -544,6 +544,19 @@ fn report_plan(
                 fmt_list(&p.qt, 3)
             );
         }
+        if rep.pairs.is_empty() {
+            println!(
+                "{}",
+                if job == "AMC" {
+                    "no candidate pairs: every other IK solution of q0's pose inside the joint limits \
+                     (2 pi copies included) has the opposite det J sign, or is q0 itself mod 2 pi, so \
+                     no singularity-free assembly-mode change exists from q0"
+                } else {
+                    "no candidate pairs: no IK solution of the start pose and one of the goal pose \
+                     inside the joint limits share a det J sign, so no singularity-free motion exists"
+                }
+            );
+        }
         match rep.best {
             Some(b) => println!(
                 "best: pair {} with T = {:.6} s",
@@ -565,7 +578,7 @@ fn status_counts(rep: &plan::PlanReport) -> String {
         *counts.entry(p.result.status.as_str()).or_default() += 1;
     }
     let parts: Vec<String> = counts.iter().map(|(k, n)| format!("{k} {n}")).collect();
-    format!("pairs by status: {}", parts.join(", "))
+    format!("pairs by status: {}", if parts.is_empty() { "none".to_string() } else { parts.join(", ") })
 }
 
 /// The joint path of the winner (dense re-integration) on the aspect map in the plane of the
