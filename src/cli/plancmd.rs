@@ -597,7 +597,8 @@ pub(crate) fn path_on_map(
     let t: Vec<f64> = samples.iter().map(|x| x.t).collect();
     let qs: Vec<Vec<f64>> = samples.into_iter().map(|x| x.q).collect();
     let label = format!("time-optimal path, T = {:.4} s", traj.duration());
-    super::aspectscmd::path_picture(g, robot, &best.q0, &best.qt, &t, &qs, &label, job, s.eps, png)
+    cuspidal::plot::mapview::path_picture(g, robot, &best.q0, &best.qt, &t, &qs, &label, job, s.eps, png)?;
+    Ok(())
 }
 
 /// What `plan pair --map-png` draws.

@@ -13,6 +13,7 @@
 //!   by their number of IKS, critical-value curves.
 
 pub mod figures;
+pub mod mapview;
 pub mod slice;
 pub mod sweep;
 pub mod trajectory;
@@ -46,6 +47,10 @@ pub enum PlotError {
     /// The figure's input is unusable.
     #[error("bad figure input: {0}")]
     Input(String),
+    /// The slice a picture should draw (`q4=1.0,q5=0.3`) is unusable: the message names the
+    /// token and why.
+    #[error("{0}")]
+    Slice(String),
 }
 
 static FONT_OK: OnceLock<bool> = OnceLock::new();
