@@ -648,10 +648,7 @@ fn collision_map_png(
     s: &OcpSettings,
     v: &SliceView<'_>,
 ) -> Result<()> {
-    use cuspidal::aspects::unionfind::NONE;
-    use cuspidal::aspects::AspectMap;
-    use cuspidal::plot::figures::{self, AspectFigure, LegendEntry, MapRaster, Marker, Polyline};
-    use rayon::prelude::*;
+    use cuspidal::plot::mapview::{collision_slice_png, CollisionSlice, SlicePath};
     anyhow::ensure!(
         robot.task == Task::Position,
         "--map-png needs a position robot (an aspect grid of 3 joints)"
@@ -677,142 +674,35 @@ fn collision_map_png(
     else {
         bail!("--map-png: the aspect map is not a grid");
     };
-    let (xr, yr) = (robot.sampling_range(ja), robot.sampling_range(jb));
-    let (nx, ny) = (500usize, 500usize);
-    const COLL: u32 = u32::MAX - 1;
-    let axes = g.axes().to_vec();
-    let ids: Vec<u32> = (0..nx * ny)
-        .into_par_iter()
-        .map(|p| {
-            let (iy, ix) = (p / nx, p % nx);
-            let mut q = q0.to_vec();
-            q[ja] = xr.0 + (ix as f64 + 0.5) * (xr.1 - xr.0) / nx as f64;
-            q[jb] = yr.0 + (iy as f64 + 0.5) * (yr.1 - yr.0) / ny as f64;
-            if cm.is_some_and(|m| !m.is_free(&q)) {
-                return COLL;
-            }
-            let x: Vec<f64> = axes
-                .iter()
-                .map(|a| {
-                    let (lo, span) = (a.lo, a.h * a.n as f64);
-                    let x = q[a.joint];
-                    if a.periodic {
-                        lo + (x - lo).rem_euclid(span)
-                    } else {
-                        x.clamp(lo, lo + span - 1e-12)
-                    }
-                })
-                .collect();
-            g.component_at(&x)
-        })
-        .collect();
-    let comps = g.components();
-    let mut count = std::collections::HashMap::<u32, usize>::new();
-    for &id in &ids {
-        *count.entry(id).or_default() += 1;
-    }
-    let mut shown: Vec<(u32, usize)> = count
-        .iter()
-        .filter(|(id, n)| **id != NONE && **id != COLL && **n * 500 >= ids.len())
-        .map(|(a, b)| (*a, *b))
-        .collect();
-    shown.sort_by_key(|&(id, n)| (std::cmp::Reverse(n), id));
-    let mut legend: Vec<LegendEntry> = shown
-        .iter()
-        .take(10)
-        .map(|&(id, n)| {
-            let c = &comps[id as usize];
-            LegendEntry {
-                id,
-                sign: c.sign,
-                label: format!(
-                    "#{} det J {} 0 ({:.0} % of picture)",
-                    id,
-                    if c.sign > 0 { ">" } else { "<" },
-                    100.0 * n as f64 / ids.len() as f64
-                ),
-            }
-        })
-        .collect();
-    if let Some(m) = cm {
-        legend.push(LegendEntry {
-            id: COLL,
-            sign: 0,
-            label: format!("in collision (scene `{}`)", m.scene_name),
-        });
-    }
-    let curves = cuspidal::aspects::workspace::singular_curves(robot, ja, jb, q0, xr, yr, 400, 400);
-    let proj = |q: &[f64]| (q[ja], q[jb]);
     let mut paths = Vec::new();
-    let mut markers = vec![
-        Marker { x: q0[ja], y: q0[jb], label: "q0".into(), filled: true },
-        Marker { x: qt[ja], y: qt[jb], label: "qT".into(), filled: true },
-    ];
-    let mut hits = Vec::new();
-    let mut collide_note = |name: &str, qs: &[(f64, Vec<f64>)]| -> String {
-        let Some(m) = cm else { return String::new() };
-        match qs.iter().find_map(|(t, q)| m.first_collision(q).map(|p| (t, p))) {
-            Some((t, p)) => {
-                hits.push(format!("{name} hits at t = {t:.2} s:"));
-                hits.push(format!("  {}", m.pair_name(p)));
-                match m.pairs[p].b {
-                    cuspidal::collision::Other::Obstacle(o) => format!(" (hits `{}`)", m.obstacles[o].name),
-                    cuspidal::collision::Other::Body(_) => " (self-collision)".into(),
-                }
-            }
-            None => " (free)".into(),
-        }
-    };
     if let Some(traj) = &r.trajectory {
-        let smp: Vec<(f64, Vec<f64>)> = traj.resample(robot, 10).into_iter().map(|x| (x.t, x.q)).collect();
-        paths.push(Polyline {
-            pieces: vec![smp.iter().map(|(_, q)| proj(q)).collect()],
-            label: format!("q0 -> qT, T = {:.3} s{}", traj.duration(), collide_note("q0 -> qT", &smp)),
+        let samples: Vec<(f64, Vec<f64>)> =
+            traj.resample(robot, 10).into_iter().map(|x| (x.t, x.q)).collect();
+        paths.push(SlicePath {
+            name: "q0 -> qT".into(),
+            duration: traj.duration(),
+            samples,
+            end_marker: false,
         });
     }
     for spec in v.paths {
         let Some((label, file)) = spec.split_once('=') else {
             bail!("--map-path: expected LABEL=FILE, got `{spec}`");
         };
-        let smp = read_trajectory_csv(robot, file)?;
-        let t = smp.last().map(|x| x.0).unwrap_or(0.0);
-        let end = &smp.last().unwrap().1;
-        markers.push(Marker { x: end[ja], y: end[jb], label: label.replace('_', " "), filled: false });
-        paths.push(Polyline {
-            pieces: vec![smp.iter().map(|(_, q)| proj(q)).collect()],
-            label: format!(
-                "{}, T = {t:.3} s{}",
-                label.replace('_', " "),
-                collide_note(&label.replace('_', " "), &smp)
-            ),
-        });
+        let samples = read_trajectory_csv(robot, file)?;
+        let duration = samples.last().map(|x| x.0).unwrap_or(0.0);
+        paths.push(SlicePath { name: label.replace('_', " "), duration, samples, end_marker: true });
     }
-    let others: Vec<String> = (0..robot.dof())
-        .filter(|&j| j != ja && j != jb)
-        .map(|j| format!("q{} = {:.3}", j + 1, q0[j]))
-        .collect();
-    let fig = AspectFigure {
-        title: format!("{}: aspects and collisions, q{}-q{} plane", robot.name, ja + 1, jb + 1),
-        x_label: format!("q{} [rad]", ja + 1),
-        y_label: format!("q{} [rad]", jb + 1),
-        raster: MapRaster { x_range: xr, y_range: yr, nx, ny, ids: &ids },
-        components: legend,
-        curves: &curves,
-        markers,
-        paths,
-        note: [
-            vec![
-                format!("robot {}", robot.name),
-                format!("slice: {} (q0)", others.join(", ")),
-                "paths: projections of the".into(),
-                "  re-integrated trajectories".into(),
-                format!("q0 -> qT: {}", r.status.as_str()),
-                format!("eps = {:e}", s.eps),
-            ],
-            hits,
-        ]
-        .concat(),
+    let slice = CollisionSlice {
+        map: &g,
+        q0,
+        qt,
+        axes: (ja, jb),
+        collision: cm,
+        status: r.status.as_str(),
+        eps: s.eps,
+        paths: &paths,
     };
-    figures::aspect_map(v.png, &fig).context("writing --map-png")?;
+    collision_slice_png(v.png, &slice).context("writing --map-png")?;
     Ok(())
 }

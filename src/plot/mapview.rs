@@ -629,6 +629,186 @@ pub fn path_picture(
     Ok(())
 }
 
+/// One path of a [`CollisionSlice`] picture.
+pub struct SlicePath {
+    /// Its name in the legend and the collision notes (e.g. `q0 -> qT`).
+    pub name: String,
+    /// Its duration (s), shown in the legend.
+    pub duration: f64,
+    /// Times (s) and configurations (rad) along it; at least one sample.
+    pub samples: Vec<(f64, Vec<f64>)>,
+    /// Mark its last configuration (an open marker with its name).
+    pub end_marker: bool,
+}
+
+/// What `plan pair --map-png` draws: the aspect map `map` of a position robot seen in the
+/// plane of joints `axes` (0-based), the other joints at `q0` (rad); configurations in
+/// collision with `collision` shaded dark grey; the `paths` projected onto the plane.
+pub struct CollisionSlice<'a> {
+    /// The grid aspect map (its robot is the robot drawn).
+    pub map: &'a GridMap,
+    /// Start configuration (rad): the slice and the `q0` marker.
+    pub q0: &'a [f64],
+    /// Goal configuration (rad): the `qT` marker.
+    pub qt: &'a [f64],
+    /// The joints along x and y (0-based, distinct, < dof).
+    pub axes: (usize, usize),
+    /// The collision model whose collisions are shaded, if any.
+    pub collision: Option<&'a crate::collision::CollisionModel>,
+    /// The status of the `q0 -> qT` solve, in the caption.
+    pub status: &'a str,
+    /// The eps (the mu threshold) of the solve, in the caption.
+    pub eps: f64,
+    /// The paths drawn, in legend order.
+    pub paths: &'a [SlicePath],
+}
+
+/// Draw `v` into `png` (500 x 500 raster over the joints' sampling ranges).
+pub fn collision_slice_png(png: &std::path::Path, v: &CollisionSlice<'_>) -> Result<(), PlotError> {
+    use rayon::prelude::*;
+    let g = v.map;
+    let robot = g.robot();
+    let (q0, qt, cm) = (v.q0, v.qt, v.collision);
+    let (ja, jb) = v.axes;
+    let n = robot.dof();
+    if ja >= n || jb >= n || ja == jb || q0.len() != n || qt.len() != n {
+        return Err(PlotError::Input(format!(
+            "collision slice: axes ({ja}, {jb}) must be two different joints below {n} and q0, qT have {n} values"
+        )));
+    }
+    if let Some(sp) =
+        v.paths.iter().find(|sp| sp.samples.is_empty() || sp.samples.iter().any(|(_, q)| q.len() != n))
+    {
+        return Err(PlotError::Input(format!(
+            "collision slice: path `{}` has no samples or a sample without {n} joints",
+            sp.name
+        )));
+    }
+    let (xr, yr) = (robot.sampling_range(ja), robot.sampling_range(jb));
+    let (nx, ny) = (500usize, 500usize);
+    const COLL: u32 = u32::MAX - 1;
+    let axes = g.axes().to_vec();
+    let ids: Vec<u32> = (0..nx * ny)
+        .into_par_iter()
+        .map(|p| {
+            let (iy, ix) = (p / nx, p % nx);
+            let mut q = q0.to_vec();
+            q[ja] = xr.0 + (ix as f64 + 0.5) * (xr.1 - xr.0) / nx as f64;
+            q[jb] = yr.0 + (iy as f64 + 0.5) * (yr.1 - yr.0) / ny as f64;
+            if cm.is_some_and(|m| !m.is_free(&q)) {
+                return COLL;
+            }
+            let x: Vec<f64> = axes
+                .iter()
+                .map(|a| {
+                    let (lo, span) = (a.lo, a.h * a.n as f64);
+                    let x = q[a.joint];
+                    if a.periodic {
+                        lo + (x - lo).rem_euclid(span)
+                    } else {
+                        x.clamp(lo, lo + span - 1e-12)
+                    }
+                })
+                .collect();
+            g.component_at(&x)
+        })
+        .collect();
+    let comps = g.components();
+    let mut count = std::collections::HashMap::<u32, usize>::new();
+    for &id in &ids {
+        *count.entry(id).or_default() += 1;
+    }
+    let mut shown: Vec<(u32, usize)> = count
+        .iter()
+        .filter(|(id, n)| **id != NONE && **id != COLL && **n * 500 >= ids.len())
+        .map(|(a, b)| (*a, *b))
+        .collect();
+    shown.sort_by_key(|&(id, n)| (std::cmp::Reverse(n), id));
+    let mut legend: Vec<LegendEntry> = shown
+        .iter()
+        .take(10)
+        .map(|&(id, n)| {
+            let c = &comps[id as usize];
+            LegendEntry {
+                id,
+                sign: c.sign,
+                label: format!(
+                    "#{} det J {} 0 ({:.0} % of picture)",
+                    id,
+                    if c.sign > 0 { ">" } else { "<" },
+                    100.0 * n as f64 / ids.len() as f64
+                ),
+            }
+        })
+        .collect();
+    if let Some(m) = cm {
+        legend.push(LegendEntry {
+            id: COLL,
+            sign: 0,
+            label: format!("in collision (scene `{}`)", m.scene_name),
+        });
+    }
+    let curves = crate::aspects::workspace::singular_curves(robot, ja, jb, q0, xr, yr, 400, 400);
+    let proj = |q: &[f64]| (q[ja], q[jb]);
+    let mut paths = Vec::new();
+    let mut markers = vec![
+        Marker { x: q0[ja], y: q0[jb], label: "q0".into(), filled: true },
+        Marker { x: qt[ja], y: qt[jb], label: "qT".into(), filled: true },
+    ];
+    let mut hits = Vec::new();
+    let mut collide_note = |name: &str, qs: &[(f64, Vec<f64>)]| -> String {
+        let Some(m) = cm else { return String::new() };
+        match qs.iter().find_map(|(t, q)| m.first_collision(q).map(|p| (t, p))) {
+            Some((t, p)) => {
+                hits.push(format!("{name} hits at t = {t:.2} s:"));
+                hits.push(format!("  {}", m.pair_name(p)));
+                match m.pairs[p].b {
+                    crate::collision::Other::Obstacle(o) => format!(" (hits `{}`)", m.obstacles[o].name),
+                    crate::collision::Other::Body(_) => " (self-collision)".into(),
+                }
+            }
+            None => " (free)".into(),
+        }
+    };
+    for sp in v.paths {
+        if sp.end_marker {
+            let end = &sp.samples.last().expect("checked: at least one sample").1;
+            markers.push(Marker { x: end[ja], y: end[jb], label: sp.name.clone(), filled: false });
+        }
+        paths.push(Polyline {
+            pieces: vec![sp.samples.iter().map(|(_, q)| proj(q)).collect()],
+            label: format!("{}, T = {:.3} s{}", sp.name, sp.duration, collide_note(&sp.name, &sp.samples)),
+        });
+    }
+    let others: Vec<String> = (0..robot.dof())
+        .filter(|&j| j != ja && j != jb)
+        .map(|j| format!("q{} = {:.3}", j + 1, q0[j]))
+        .collect();
+    let fig = AspectFigure {
+        title: format!("{}: aspects and collisions, q{}-q{} plane", robot.name, ja + 1, jb + 1),
+        x_label: format!("q{} [rad]", ja + 1),
+        y_label: format!("q{} [rad]", jb + 1),
+        raster: MapRaster { x_range: xr, y_range: yr, nx, ny, ids: &ids },
+        components: legend,
+        curves: &curves,
+        markers,
+        paths,
+        note: [
+            vec![
+                format!("robot {}", robot.name),
+                format!("slice: {} (q0)", others.join(", ")),
+                "paths: projections of the".into(),
+                "  re-integrated trajectories".into(),
+                format!("q0 -> qT: {}", v.status),
+                format!("eps = {:e}", v.eps),
+            ],
+            hits,
+        ]
+        .concat(),
+    };
+    figures::aspect_map(png, &fig)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -722,5 +902,33 @@ mod tests {
                 Ok(_) => panic!("{s}: accepted"),
             }
         }
+    }
+
+    /// The collision slice picture refuses bad axes and empty paths with a typed error
+    /// (it indexed out of bounds before it was a library call).
+    #[test]
+    fn collision_slice_refuses_bad_axes_and_empty_paths() {
+        let g = grid("nonorth3r", Domain::Limits, 16);
+        let q = [0.1, 0.2, 0.3];
+        let png = std::env::temp_dir().join("cuspidal_mapview_never_written.png");
+        let v = |axes, paths| CollisionSlice {
+            map: &g,
+            q0: &q,
+            qt: &q,
+            axes,
+            collision: None,
+            status: "optimal",
+            eps: 1e-3,
+            paths,
+        };
+        for axes in [(0, 0), (0, 3)] {
+            assert!(matches!(collision_slice_png(&png, &v(axes, &[])), Err(PlotError::Input(_))), "{axes:?}");
+        }
+        let empty = [SlicePath { name: "x".into(), duration: 1.0, samples: Vec::new(), end_marker: true }];
+        match collision_slice_png(&png, &v((0, 1), &empty)) {
+            Err(PlotError::Input(m)) => assert!(m.contains("`x`"), "{m}"),
+            other => panic!("{:?}", other.err()),
+        }
+        assert!(!png.exists());
     }
 }
