@@ -332,7 +332,7 @@ pub fn write_outputs(
     write_atomic(&dir.join("summary.json"), serde_json::to_string_pretty(summary)?.as_bytes())?;
     let Some(traj) = &r.trajectory else { return Ok(()) };
     let samples = traj.resample(robot, s.verify_substeps);
-    write_atomic(&dir.join("trajectory.csv"), trajectory_csv(robot, &samples).as_bytes())?;
+    write_atomic(&dir.join("trajectory.csv"), ocp::verify::to_csv(robot, &samples).as_bytes())?;
     let n = robot.dof();
     let fig = JerkTorqueFigure {
         title: format!(
@@ -352,28 +352,6 @@ pub fn write_outputs(
     };
     jerk_torque(&dir.join("jerk_torque.png"), &fig).context("writing jerk_torque.png")?;
     Ok(())
-}
-
-/// CSV with a header: `t, node, q_i..., qd_i..., qdd_i..., jerk_i..., tau_i..., det`.
-pub fn trajectory_csv(robot: &Robot, samples: &[ocp::Sample]) -> String {
-    let n = robot.dof();
-    let mut out = String::from("t,node");
-    for pre in ["q", "qd", "qdd", "jerk", "tau"] {
-        for i in 1..=n {
-            out.push_str(&format!(",{pre}{i}"));
-        }
-    }
-    out.push_str(",det\n");
-    for sm in samples {
-        out.push_str(&format!("{:.9},{}", sm.t, u8::from(sm.node)));
-        for v in [&sm.q, &sm.qd, &sm.qdd, &sm.jerk, &sm.tau] {
-            for x in v.iter() {
-                out.push_str(&format!(",{x:.9e}"));
-            }
-        }
-        out.push_str(&format!(",{:.9e}\n", sm.det));
-    }
-    out
 }
 
 fn parse_pose(
@@ -608,35 +586,6 @@ struct SliceView<'a> {
     png: &'a Path,
 }
 
-/// A trajectory.csv: times and configurations.
-fn read_trajectory_csv(robot: &Robot, file: &str) -> Result<Vec<(f64, Vec<f64>)>> {
-    let text = std::fs::read_to_string(file).with_context(|| format!("--map-path: cannot read `{file}`"))?;
-    let mut lines = text.lines();
-    let head: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
-    let col = |name: &str| -> Result<usize> {
-        head.iter()
-            .position(|h| h.trim() == name)
-            .with_context(|| format!("--map-path `{file}`: no column `{name}`"))
-    };
-    let it = col("t")?;
-    let iq: Vec<usize> = (1..=robot.dof()).map(|i| col(&format!("q{i}"))).collect::<Result<_>>()?;
-    let mut out = Vec::new();
-    for (k, line) in lines.enumerate() {
-        if line.trim().is_empty() {
-            continue;
-        }
-        let v: Vec<&str> = line.split(',').collect();
-        let num = |i: usize| -> Result<f64> {
-            v.get(i).and_then(|x| x.trim().parse::<f64>().ok()).with_context(|| {
-                format!("--map-path `{file}`: line {}: column {} is not a number", k + 2, i + 1)
-            })
-        };
-        out.push((num(it)?, iq.iter().map(|&i| num(i)).collect::<Result<Vec<f64>>>()?));
-    }
-    anyhow::ensure!(out.len() >= 2, "--map-path `{file}`: fewer than two samples");
-    Ok(out)
-}
-
 /// `--map-png`: the aspect map of the relevant joints seen in the plane of two joints, the
 /// others at `q0`; pixels whose configuration collides dark grey; the trajectories projected.
 fn collision_map_png(
@@ -689,7 +638,7 @@ fn collision_map_png(
         let Some((label, file)) = spec.split_once('=') else {
             bail!("--map-path: expected LABEL=FILE, got `{spec}`");
         };
-        let samples = read_trajectory_csv(robot, file)?;
+        let samples = ocp::verify::read_csv(robot, Path::new(file)).context("--map-path")?;
         let duration = samples.last().map(|x| x.0).unwrap_or(0.0);
         paths.push(SlicePath { name: label.replace('_', " "), duration, samples, end_marker: true });
     }

@@ -287,3 +287,115 @@ pub fn verify(p: &Problem, traj: &Trajectory, s: &OcpSettings) -> Verification {
     v.passed = v.failed.is_empty();
     v
 }
+
+/// The trajectory CSV (`trajectory.csv` of `plan --out`) of `samples` of a trajectory of
+/// `robot`: a header `t, node, q_i..., qd_i..., qdd_i..., jerk_i..., tau_i..., det` (joints
+/// numbered from 1), then one line per sample: `t` in s with 9 decimals, `node` 0 or 1, the
+/// joint values (rad, rad/s, rad/s^2, rad/s^3, N m) and `det(D J)` with 9 significant digits.
+pub fn to_csv(robot: &crate::robot::Robot, samples: &[Sample]) -> String {
+    let n = robot.dof();
+    let mut out = String::from("t,node");
+    for pre in ["q", "qd", "qdd", "jerk", "tau"] {
+        for i in 1..=n {
+            out.push_str(&format!(",{pre}{i}"));
+        }
+    }
+    out.push_str(",det\n");
+    for sm in samples {
+        out.push_str(&format!("{:.9},{}", sm.t, u8::from(sm.node)));
+        for v in [&sm.q, &sm.qd, &sm.qdd, &sm.jerk, &sm.tau] {
+            for x in v.iter() {
+                out.push_str(&format!(",{x:.9e}"));
+            }
+        }
+        out.push_str(&format!(",{:.9e}\n", sm.det));
+    }
+    out
+}
+
+/// The times (s) and configurations (rad) of a trajectory CSV of `robot` in `file` (as
+/// [`to_csv`] writes it: the columns `t` and `q1..qn` are found by name, the others ignored).
+/// At least two samples; every value a finite number. The error names the file, and the
+/// missing column or the line and column of a bad value.
+pub fn read_csv(
+    robot: &crate::robot::Robot,
+    file: &std::path::Path,
+) -> Result<Vec<(f64, Vec<f64>)>, crate::files::FileError> {
+    let name = file.display().to_string();
+    let text = std::fs::read_to_string(file)
+        .map_err(|cause| crate::files::FileError::Read { file: name.clone(), cause })?;
+    parse_csv(robot, &name, &text)
+}
+
+/// [`read_csv`] of the text `text` of file `file`.
+fn parse_csv(
+    robot: &crate::robot::Robot,
+    file: &str,
+    text: &str,
+) -> Result<Vec<(f64, Vec<f64>)>, crate::files::FileError> {
+    let bad = |message: String| crate::files::FileError::Parse { file: file.to_string(), message };
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
+    let col = |name: &str| {
+        head.iter().position(|h| h.trim() == name).ok_or_else(|| bad(format!("no column `{name}`")))
+    };
+    let it = col("t")?;
+    let iq: Vec<usize> = (1..=robot.dof()).map(|i| col(&format!("q{i}"))).collect::<Result<_, _>>()?;
+    let mut out = Vec::new();
+    for (k, line) in lines.enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let v: Vec<&str> = line.split(',').collect();
+        let num = |i: usize| {
+            v.get(i)
+                .and_then(|x| x.trim().parse::<f64>().ok())
+                .filter(|x| x.is_finite())
+                .ok_or_else(|| bad(format!("line {}: column {} is not a finite number", k + 2, i + 1)))
+        };
+        out.push((num(it)?, iq.iter().map(|&i| num(i)).collect::<Result<Vec<f64>, _>>()?));
+    }
+    if out.len() < 2 {
+        return Err(bad("fewer than two samples".into()));
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The CSV written by `to_csv` reads back (times and configurations to the printed
+    /// digits), and a broken file is a typed error naming the column or the line.
+    #[test]
+    fn trajectory_csv_round_trips_and_bad_files_are_typed_errors() {
+        let robot = crate::robot::bundled("nonorth3r").unwrap();
+        let s = |t: f64, q: Vec<f64>| Sample {
+            t,
+            node: true,
+            interval: 0,
+            qd: vec![0.0; 3],
+            qdd: vec![0.0; 3],
+            jerk: vec![0.0; 3],
+            tau: vec![0.0; 3],
+            det: 0.5,
+            q,
+        };
+        let samples = vec![s(0.0, vec![0.1, -0.2, 0.3]), s(0.25, vec![1.0, 2.0, -3.0])];
+        let text = to_csv(&robot, &samples);
+        assert!(text.starts_with("t,node,q1,q2,q3,qd1,"), "{text}");
+        let back = parse_csv(&robot, "x.csv", &text).unwrap();
+        assert_eq!(back.len(), 2);
+        for ((t, q), sm) in back.iter().zip(&samples) {
+            assert!((t - sm.t).abs() < 1e-9);
+            assert!(q.iter().zip(&sm.q).all(|(a, b)| (a - b).abs() < 1e-8), "{q:?}");
+        }
+        let err = |text: &str| parse_csv(&robot, "x.csv", text).unwrap_err().to_string();
+        assert!(err("t,q1,q2\n0,1,2\n1,1,2\n").contains("no column `q3`"));
+        assert!(err("t,q1,q2,q3\n0,1,2,3\n1,1,nan,3\n").contains("line 3: column 3"));
+        assert!(err("t,q1,q2,q3\n0,1,2,3\n").contains("fewer than two samples"));
+        assert!(err("").contains("no column `t`"));
+        let missing = read_csv(&robot, std::path::Path::new("/nonexistent/trajectory.csv")).unwrap_err();
+        assert!(matches!(missing, crate::files::FileError::Read { .. }), "{missing}");
+    }
+}
