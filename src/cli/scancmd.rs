@@ -10,7 +10,7 @@ use cuspidal::ocp::{OcpResult, OcpSettings};
 use cuspidal::robot::Robot;
 use cuspidal::scan::family::Family;
 use cuspidal::scan::robot_scan::{plan_witness, scan_robot, scan_robot_with, ScanReport, ScanSettings};
-use cuspidal::scan::sweep::{self, Row, Shard};
+use cuspidal::scan::sweep::{self, sweep_row, Row, Shard, SWEEP_COLUMNS};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -466,55 +466,6 @@ pub fn scan(a: ScanArgs) -> Result<ExitCode> {
         Some(p) => Ok(exit_for(p.result.status)),
         None => Ok(ExitCode::SUCCESS),
     }
-}
-
-/// The columns a sweep writes per robot.
-pub const SWEEP_COLUMNS: &[&str] = &[
-    "cuspidal_map",
-    "cuspidal_cusps",
-    "cusps",
-    "generic",
-    "disagree",
-    "components_pos",
-    "components_neg",
-    "max_iks",
-    "max_iks_per_aspect",
-    "change_fraction",
-    "witness_position",
-    "refinements",
-    "mode",
-    "seconds",
-    "verdict",
-    "margin",
-    "margin_eps",
-];
-
-/// One sweep row from a scan report.
-pub fn sweep_row(rep: &ScanReport) -> Row {
-    let c = rep.cusp.as_ref();
-    let vals = [
-        rep.cuspidal.to_string(),
-        c.map(|c| c.cuspidal.to_string()).unwrap_or_default(),
-        c.map(|c| c.cusps.len().to_string()).unwrap_or_default(),
-        c.map(|c| c.genericity.is_generic().to_string()).unwrap_or_default(),
-        rep.disagreement.map(|d| d.to_string()).unwrap_or_default(),
-        rep.components_pos.to_string(),
-        rep.components_neg.to_string(),
-        rep.max_iks.to_string(),
-        rep.max_iks_per_aspect.to_string(),
-        format!("{:.4}", rep.change_fraction),
-        rep.witness
-            .as_ref()
-            .map(|w| format!("{:.4} {:.4} {:.4}", w.position[0], w.position[1], w.position[2]))
-            .unwrap_or_default(),
-        rep.refinements.to_string(),
-        rep.mode.to_string(),
-        format!("{:.4}", rep.seconds),
-        rep.verdict.to_string(),
-        rep.margin.map(|m| format!("{m:.4e}")).unwrap_or_default(),
-        rep.margin_eps.map(|e| format!("{e:e}")).unwrap_or_default(),
-    ];
-    SWEEP_COLUMNS.iter().zip(vals).map(|(k, v)| (k.to_string(), v)).collect()
 }
 
 #[derive(Args, Debug)]

@@ -11,6 +11,7 @@
 //! checking that every index appears exactly once and that the columns agree.
 
 use super::family::Family;
+use super::robot_scan::ScanReport;
 use crate::robot::Robot;
 use rayon::prelude::*;
 use std::collections::BTreeMap;
@@ -451,6 +452,57 @@ pub fn merge(inputs: &[&Path], out: &Path) -> Result<SweepTable, SweepError> {
     }
     crate::files::write_atomic(out, text.as_bytes())?;
     Ok(m)
+}
+
+/// The columns `scan --sweep` writes per robot, in order: the verdicts of a [`ScanReport`]
+/// (see its fields for units; `change_fraction` and `seconds` with 4 decimals, `margin` in the
+/// units of mu).
+pub const SWEEP_COLUMNS: &[&str] = &[
+    "cuspidal_map",
+    "cuspidal_cusps",
+    "cusps",
+    "generic",
+    "disagree",
+    "components_pos",
+    "components_neg",
+    "max_iks",
+    "max_iks_per_aspect",
+    "change_fraction",
+    "witness_position",
+    "refinements",
+    "mode",
+    "seconds",
+    "verdict",
+    "margin",
+    "margin_eps",
+];
+
+/// One sweep row from a scan report: a value (possibly empty) for each of [`SWEEP_COLUMNS`].
+pub fn sweep_row(rep: &ScanReport) -> Row {
+    let c = rep.cusp.as_ref();
+    let vals = [
+        rep.cuspidal.to_string(),
+        c.map(|c| c.cuspidal.to_string()).unwrap_or_default(),
+        c.map(|c| c.cusps.len().to_string()).unwrap_or_default(),
+        c.map(|c| c.genericity.is_generic().to_string()).unwrap_or_default(),
+        rep.disagreement.map(|d| d.to_string()).unwrap_or_default(),
+        rep.components_pos.to_string(),
+        rep.components_neg.to_string(),
+        rep.max_iks.to_string(),
+        rep.max_iks_per_aspect.to_string(),
+        format!("{:.4}", rep.change_fraction),
+        rep.witness
+            .as_ref()
+            .map(|w| format!("{:.4} {:.4} {:.4}", w.position[0], w.position[1], w.position[2]))
+            .unwrap_or_default(),
+        rep.refinements.to_string(),
+        rep.mode.to_string(),
+        format!("{:.4}", rep.seconds),
+        rep.verdict.to_string(),
+        rep.margin.map(|m| format!("{m:.4e}")).unwrap_or_default(),
+        rep.margin_eps.map(|e| format!("{e:e}")).unwrap_or_default(),
+    ];
+    SWEEP_COLUMNS.iter().zip(vals).map(|(k, v)| (k.to_string(), v)).collect()
 }
 
 #[cfg(test)]
