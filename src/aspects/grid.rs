@@ -175,7 +175,7 @@ impl GridMap {
             .iter()
             .enumerate()
             .map(|(a, &j)| {
-                let n = settings.resolution_of(a);
+                let n = settings.resolution_of(a, k);
                 let lim = &robot.joints[j].limits;
                 let periodic = settings.domain == Domain::Torus || lim.continuous;
                 if periodic {

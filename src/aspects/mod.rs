@@ -128,8 +128,10 @@ pub struct AspectSettings {
     /// tasks). Default `1e-3` (the paper's value).
     pub eps: f64,
     /// Grid nodes (cells) per relevant joint axis over that axis's range (`2 pi` for periodic
-    /// axes, `q_max - q_min` otherwise): one entry for all axes, or one per relevant joint.
-    /// Default `[256]`.
+    /// axes, `q_max - q_min` otherwise): one entry for all axes, or one per relevant joint, or
+    /// empty for automatic: [`auto_resolution`] of the number of relevant joints (256 for a 3R
+    /// position robot's 2 relevant joints, 24 for a 6R arm's 4). Default empty (automatic), so
+    /// that the default settings work for every robot.
     pub resolution: Vec<usize>,
     /// Sampler. Default [`Sampler::Grid`].
     pub sampler: Sampler,
@@ -191,7 +193,7 @@ impl Default for AspectSettings {
         AspectSettings {
             domain: Domain::Limits,
             eps: 1e-3,
-            resolution: vec![256],
+            resolution: Vec::new(),
             sampler: Sampler::Grid,
             certified: false,
             subdivision_levels: 3,
@@ -211,10 +213,13 @@ impl AspectSettings {
         if !(self.eps.is_finite() && self.eps >= 0.0) {
             return bad("eps", format!("must be finite and >= 0, got {}", self.eps));
         }
-        if self.resolution.is_empty() || (self.resolution.len() != 1 && self.resolution.len() != k) {
+        if self.resolution.len() > 1 && self.resolution.len() != k {
             return bad(
                 "resolution",
-                format!("needs 1 or {k} entries (one per relevant joint), got {}", self.resolution.len()),
+                format!(
+                    "needs 1 or {k} entries (one per relevant joint), or none for automatic, got {}",
+                    self.resolution.len()
+                ),
             );
         }
         if let Some(&r) = self.resolution.iter().find(|&&r| !(2..=1 << 20).contains(&r)) {
@@ -262,13 +267,34 @@ impl AspectSettings {
         Ok(())
     }
 
-    /// Resolution of relevant axis `a`.
-    pub fn resolution_of(&self, a: usize) -> usize {
-        if self.resolution.len() == 1 {
-            self.resolution[0]
-        } else {
-            self.resolution[a]
+    /// Resolution of relevant axis `a` of `k` relevant axes ([`auto_resolution`] when
+    /// `resolution` is empty).
+    pub fn resolution_of(&self, a: usize, k: usize) -> usize {
+        match self.resolution.len() {
+            0 => auto_resolution(k),
+            1 => self.resolution[0],
+            _ => self.resolution[a],
         }
+    }
+
+    /// The resolution list with the automatic choice made explicit for `k` relevant axes.
+    pub fn resolved_resolution(&self, k: usize) -> Vec<usize> {
+        if self.resolution.is_empty() {
+            vec![auto_resolution(k)]
+        } else {
+            self.resolution.clone()
+        }
+    }
+}
+
+/// The automatic grid resolution (cells per relevant axis) for `k` relevant joints: 256 for up
+/// to 3 (a 3R position robot has 2: 65,536 cells), 24 for more (a 6R arm has 4: 331,776 cells,
+/// well inside the default `max_nodes`).
+pub fn auto_resolution(k: usize) -> usize {
+    if k <= 3 {
+        256
+    } else {
+        24
     }
 }
 

@@ -684,7 +684,9 @@ fn scan_at(ctx: &ScanContext, eps: f64, cache: &mut SolvedCache, label: &str) ->
             return Ok(Rung { map, pass, refinements, rejected, notes });
         }
         refinements += 1;
-        let res: Vec<usize> = aspects_settings.resolution.iter().map(|r| (r * 2).min(4096)).collect();
+        let k = crate::kinematics::relevant_joints(ctx.robot).iter().filter(|&&r| r).count();
+        let res: Vec<usize> =
+            aspects_settings.resolved_resolution(k).iter().map(|r| (r * 2).min(4096)).collect();
         if leak && !aspects_settings.certified {
             aspects_settings.certified = true;
             notes.push(format!("{label}pass {refinements}: leak, certified map"));
@@ -1002,5 +1004,22 @@ mod tests {
         let end = traj.nodes.last().unwrap();
         assert!(end.iter().zip(&w.q_b).all(|(a, b)| (a - b).abs() < 1e-6), "{end:?} vs {:?}", w.q_b);
         assert!(traj.q0.iter().zip(&w.q_a).all(|(a, b)| (a - b).abs() < 1e-12));
+    }
+
+    /// Issue 13.3: the default settings work for every bundled robot from Rust (the automatic
+    /// grid resolution: 256 cells per axis for the 3R robots, 24 for the 6R arms), and a scan
+    /// with `ScanSettings::default()` finds the CRX-10iA/L cuspidal.
+    #[test]
+    fn default_settings_work_for_every_bundled_robot() {
+        for name in crate::robot::bundled_names() {
+            let r = crate::robot::bundled(name).unwrap();
+            let map = crate::aspects::build(&r, &AspectSettings::default()).unwrap();
+            let k = crate::kinematics::relevant_joints(&r).iter().filter(|&&x| x).count();
+            let want = vec![if k <= 3 { 256 } else { 24 }; k];
+            assert_eq!(map.stats().resolution, want, "{name}");
+        }
+        let crx = crate::robot::bundled("crx10ial").unwrap();
+        let rep = scan_robot(&crx, &ScanSettings::default()).unwrap();
+        assert!(rep.cuspidal && rep.witness.is_some(), "{:?}", rep.notes);
     }
 }
