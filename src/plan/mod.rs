@@ -38,6 +38,18 @@ pub enum PlanError {
     /// The OCP inputs or settings are invalid.
     #[error(transparent)]
     Ocp(#[from] OcpError),
+    /// The aspect map was built at another `eps` than the OCPs are solved at: its components
+    /// and paths would decide connectivity for a different problem (a map at 1e-3 could veto
+    /// OCPs solved at 0.03).
+    #[error(
+        "the aspect map was built at eps = {map_eps:e} but the OCPs are solved at eps = {ocp_eps:e}; build the map at the OCP's eps"
+    )]
+    EpsMismatch {
+        /// eps of the map.
+        map_eps: f64,
+        /// eps of the OCP settings.
+        ocp_eps: f64,
+    },
 }
 
 /// One candidate pair and its outcome.
@@ -232,6 +244,12 @@ pub fn plan_pairs_with(
     use std::sync::atomic::{AtomicUsize, Ordering};
     use std::sync::Mutex;
     s.validate().map_err(OcpError::from)?;
+    if let Some(m) = map {
+        let map_eps = m.settings().eps;
+        if map_eps != s.eps {
+            return Err(PlanError::EpsMismatch { map_eps, ocp_eps: s.eps });
+        }
+    }
     let t0 = std::time::Instant::now();
     // 1. aspect-map connectivity of all pairs (parallel; cheap: two cell look-ups each). The
     //    paths, which cost a search and a dense re-check each, are asked only for the pairs
@@ -493,5 +511,24 @@ mod tests {
         seen.sort_unstable();
         let want: Vec<(usize, usize)> = (1..=pairs.len()).flat_map(|d| [(d, pairs.len()); 2]).collect();
         assert_eq!(seen, want);
+    }
+
+    /// Issue 13.4: a map built at another eps than the OCP is refused with a typed error.
+    #[test]
+    fn a_map_at_another_eps_is_refused() {
+        let r = crate::robot::load("nonorth3r").unwrap();
+        let map =
+            crate::aspects::build(&r, &crate::aspects::AspectSettings { eps: 1e-3, ..Default::default() })
+                .unwrap();
+        let s = OcpSettings { eps: 0.03, ..Default::default() };
+        let pairs = vec![(vec![0.3, -1.0, 1.0], vec![0.8, -0.8, 1.3])];
+        let e =
+            plan_pairs_with(&r, &pairs, Some(map.as_map()), &Default::default(), &s, &PlanOptions::default())
+                .unwrap_err();
+        assert!(
+            matches!(e, PlanError::EpsMismatch { map_eps, ocp_eps } if map_eps == 1e-3 && ocp_eps == 0.03),
+            "{e}"
+        );
+        assert!(e.to_string().contains("build the map at the OCP's eps"));
     }
 }
