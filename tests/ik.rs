@@ -956,6 +956,9 @@ fn continuum_at_singular_6r_poses() {
     for (name, q, relation) in [
         ("jaco2s6", vec![0.3, 3.0, 1.5, 0.6, PI, 0.7], "q4 + q6"),
         ("crx10ial", vec![0.0, 0.0, -PI / 2.0, 0.0, 0.0, 0.0], "q1 + q4"),
+        // q5 = 0: axes 2, 3, 4, 6 parallel, the planar 4R chain inside its reach: a curved
+        // one-parameter family in q2, q3, q4, q6 (no linear relation).
+        ("ur10", vec![0.3, -1.2, 1.0, -0.7, 0.0, 0.4], ""),
     ] {
         let r = bundled(name).unwrap();
         let t = Target::Pose(kinematics::fk(&r, &q));
@@ -967,6 +970,9 @@ fn continuum_at_singular_6r_poses() {
             .find(|c| c.contains(&q))
             .unwrap_or_else(|| panic!("{name}: {:?}", res.continuum));
         assert!(c.relation.as_deref().unwrap_or("").starts_with(relation), "{name}: {:?}", c.relation);
+        if name == "ur10" {
+            assert_eq!(c.joints, [2, 3, 4, 6], "{c:?}");
+        }
         // No isolated solution lies on a reported component.
         assert!(res.solutions.iter().all(|x| !res.continuum.iter().any(|c| c.contains(&x.q))), "{name}");
     }
@@ -976,8 +982,35 @@ fn continuum_at_singular_6r_poses() {
     let res = ik::solve(&r, &t, &s).unwrap();
     assert!(!res.solutions.is_empty() || !res.continuum.is_empty(), "ur10 home: {:?}", res.reason);
     assert!(!res.reason.as_deref().unwrap_or("").starts_with("unreachable"), "{:?}", res.reason);
-    // The multi-start points at this degenerate root are one solution, not samples.
-    assert!(nearest(&res.solutions, &q) < 1e-4 || res.continuum.iter().any(|c| c.contains(&q)), "{res:?}");
+    // The home pose is an isolated, degenerate solution, not a continuum: axes 2, 3, 4, 6 are
+    // parallel and coplanar with the arm fully stretched (axis 6 at |a2| + |a3| + d5 from axis 2,
+    // the planar chain's maximal reach), so the planar subproblem has the single solution and
+    // stepping along either null direction leaves the solution set at second order. It is
+    // reported once, with multiplicity >= 2, and no continuum.
+    assert!(res.continuum.is_empty(), "{res:?}");
+    let home = res.solutions.iter().find(|x| torus_distance(&x.q, &q) < 1e-4).expect("home solution");
+    assert!(home.multiplicity >= 2, "{home:?}");
+    // Isolation: Newton runs started 0.05 rad around home all come back to it (on the UR q5 = 0
+    // continuum above they land all along the curve, up to 0.05 rad apart).
+    let mut rng = ChaCha8Rng::seed_from_u64(1616);
+    let tight = IkSettings { tol_residual: 1e-12, max_polish_iter: 200, ..s.clone() };
+    let spread = |q0: &[f64], rng: &mut ChaCha8Rng| {
+        let t = Target::Pose(kinematics::fk(&r, q0));
+        let mut worst = 0.0f64;
+        for _ in 0..40 {
+            let dir: Vec<f64> = (0..6).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let n = dir.iter().map(|x| x * x).sum::<f64>().sqrt();
+            let mut x: Vec<f64> = q0.iter().zip(&dir).map(|(a, d)| a + 0.05 * d / n).collect();
+            if newton::polish(&r, &t, &mut x, &tight).is_some() {
+                worst = worst.max(torus_distance(&x, q0));
+            }
+        }
+        worst
+    };
+    let at_home = spread(&q, &mut rng);
+    let on_curve = spread(&[0.3, -1.2, 1.0, -0.7, 0.0, 0.4], &mut rng);
+    eprintln!("newton spread from 0.05 rad: home {at_home:e}, ur10 q5 = 0 continuum {on_curve:e}");
+    assert!(at_home < 1e-4 && on_curve > 1e-2, "home {at_home:e}, continuum {on_curve:e}");
     for i in 0..res.solutions.len() {
         for j in 0..i {
             assert!(torus_distance(&res.solutions[i].q, &res.solutions[j].q) > 1e-3, "{res:?}");
