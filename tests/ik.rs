@@ -957,8 +957,8 @@ fn continuum_at_singular_6r_poses() {
         ("jaco2s6", vec![0.3, 3.0, 1.5, 0.6, PI, 0.7], "q4 + q6"),
         ("crx10ial", vec![0.0, 0.0, -PI / 2.0, 0.0, 0.0, 0.0], "q1 + q4"),
         // q5 = 0: axes 2, 3, 4, 6 parallel, the planar 4R chain inside its reach: a curved
-        // one-parameter family in q2, q3, q4, q6 (no linear relation).
-        ("ur10", vec![0.3, -1.2, 1.0, -0.7, 0.0, 0.4], ""),
+        // one-parameter family in q2, q3, q4, q6 keeping the planar angle q2 + q3 + q4 + q6.
+        ("ur10", vec![0.3, -1.2, 1.0, -0.7, 0.0, 0.4], "q2 + q3 + q4 + q6"),
     ] {
         let r = bundled(name).unwrap();
         let t = Target::Pose(kinematics::fk(&r, &q));

@@ -5,9 +5,11 @@
 //! RANK_TOL sigma_max`) has a null direction `n`. The component through `q` is
 //! positive-dimensional when moving along `n` by [`STEP`] rad and re-polishing on the full pose
 //! equations gives a point that still solves the target to 1e-13, has moved along `n` (not back to `q`)
-//! and is rank-deficient there too. The moving joints are those with `|n_k| > 0.05`; two moving
-//! joints with `n_i = -n_j` (resp. `n_i = n_j`) give the relation `q_i + q_j = c` (resp.
-//! `q_i - q_j = c`), e.g. aligned wrist axes.
+//! and is rank-deficient there too. The moving joints are those with `|n_k| > 0.05`. When signs
+//! `s_k = +-1` with `sum s_k n_k = 0` exist and `sum s_k q_k` is also unchanged (to 1e-9) at the
+//! verified point, the component keeps the relation `sum s_k q_k = c`: `q4 + q6 = c` for aligned
+//! wrist axes (a line), `q2 + q3 + q4 + q6 = c` for the planar chain of four parallel axes of a UR
+//! at `q5 = 0` (a curve).
 
 use super::{newton, IkSettings, Target};
 use crate::kinematics;
@@ -35,25 +37,25 @@ pub struct Continuum {
     pub direction: Vec<f64>,
     /// Joints (1-based) that move along the component.
     pub joints: Vec<usize>,
-    /// The relation the moving joints keep, e.g. `q4 + q6 = 0.700000`, when the component is a
-    /// line in two joints; `None` otherwise.
+    /// The linear relation the moving joints keep, e.g. `q4 + q6 = 0.700000` (aligned wrist
+    /// axes) or `q2 + q3 + q4 + q6 = -1.500000` (four parallel axes); `None` when none was found.
     pub relation: Option<String>,
-    /// `(i, j, sum, c)` (0-based joints): `q_i + q_j = c` when `sum`, else `q_i - q_j = c`.
+    /// `(terms, c)`: `sum s_k q_k = c` over `terms = [(k, s_k)]` (0-based joints, `s_k = +-1`).
     #[serde(skip)]
-    line: Option<(usize, usize, bool, f64)>,
+    line: Option<(Vec<(usize, f64)>, f64)>,
 }
 
 impl Continuum {
     /// Whether `q` (rad) lies on this component: the fixed joints equal those of [`Self::q`]
-    /// (mod 2 pi) and, for a two-joint line, the relation holds.
+    /// (mod 2 pi) and the relation, when known, holds.
     pub fn contains(&self, q: &[f64]) -> bool {
         let moving = |k: usize| self.joints.contains(&(k + 1));
         let fixed_ok =
             (0..q.len()).filter(|&k| !moving(k)).all(|k| wrap_to_pi(q[k] - self.q[k]).abs() <= CONTAINS_TOL);
         fixed_ok
-            && match self.line {
-                Some((i, j, sum, c)) => {
-                    let v = if sum { q[i] + q[j] } else { q[i] - q[j] };
+            && match &self.line {
+                Some((terms, c)) => {
+                    let v: f64 = terms.iter().map(|&(k, sg)| sg * q[k]).sum();
                     wrap_to_pi(v - c).abs() <= CONTAINS_TOL
                 }
                 None => true,
@@ -122,20 +124,48 @@ pub fn continuum_at(robot: &Robot, target: &Target, q: &[f64], settings: &IkSett
                 continue;
             }
             let joints: Vec<usize> = (0..n.len()).filter(|&k| n[k].abs() > MOVING).map(|k| k + 1).collect();
-            let mut line = None;
-            let mut relation = None;
-            if let [i, j] = joints[..] {
-                let (i, j) = (i - 1, j - 1);
-                if (n[i].abs() - n[j].abs()).abs() <= 1e-3 {
-                    let sum = n[i] * n[j] < 0.0;
-                    let c = wrap_to_pi(if sum { q[i] + q[j] } else { q[i] - q[j] });
-                    relation =
-                        Some(format!("q{} {} q{} = {c:.6}", i + 1, if sum { "+" } else { "-" }, j + 1));
-                    line = Some((i, j, sum, c));
+            let (relation, line) = match relation_of(&joints, &n, q, &q2) {
+                Some((terms, c)) => {
+                    let mut text = String::new();
+                    for (m, &(k, sg)) in terms.iter().enumerate() {
+                        let op = match (m, sg > 0.0) {
+                            (0, _) => "",
+                            (_, true) => " + ",
+                            (_, false) => " - ",
+                        };
+                        text.push_str(&format!("{op}q{}", k + 1));
+                    }
+                    text.push_str(&format!(" = {c:.6}"));
+                    (Some(text), Some((terms, c)))
                 }
-            }
+                None => (None, None),
+            };
             let qw: Vec<f64> = q.iter().map(|x| wrap_to_pi(*x)).collect();
             return Some(Continuum { q: qw, direction: n, joints, relation, line });
+        }
+    }
+    None
+}
+
+/// Signs `s` (first `+1`) over the moving `joints` (1-based) with `sum s_k n_k = 0` and `sum s_k
+/// q_k` equal at `q` and at the verified point `q2`: the relation `sum s_k q_k = c` (terms
+/// 0-based), `c` wrapped.
+fn relation_of(joints: &[usize], n: &[f64], q: &[f64], q2: &[f64]) -> Option<(Vec<(usize, f64)>, f64)> {
+    let m = joints.len();
+    if !(2..=6).contains(&m) {
+        return None;
+    }
+    for bits in 0..1u32 << (m - 1) {
+        let terms: Vec<(usize, f64)> = joints
+            .iter()
+            .enumerate()
+            .map(|(t, &k)| (k - 1, if t > 0 && (bits >> (t - 1)) & 1 == 1 { -1.0 } else { 1.0 }))
+            .collect();
+        let dn: f64 = terms.iter().map(|&(k, sg)| sg * n[k]).sum();
+        let dq: f64 = terms.iter().map(|&(k, sg)| sg * wrap_to_pi(q2[k] - q[k])).sum();
+        if dn.abs() <= 1e-6 && dq.abs() <= 1e-9 {
+            let c = wrap_to_pi(terms.iter().map(|&(k, sg)| sg * q[k]).sum());
+            return Some((terms, c));
         }
     }
     None
