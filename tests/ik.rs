@@ -1019,11 +1019,10 @@ fn continuum_at_singular_6r_poses() {
 }
 
 /// Issue 16.2b: target frames 1e-9 away (a random 1e-9 m translation and 1e-9 rad rotation in
-/// task space) from the continuum poses have isolated solution sets: no continuum is reported,
-/// and every Newton-confirmed solution (200-start reference refined to CONFIRM_TOL) and the
-/// generating configuration lie within 1e-3 rad of a solver solution (1e-9 / delta clamped to
-/// 1e-3, as in `near_singular`). (A joint-space offset moves the pose along the range of J only,
-/// i.e. onto another continuum pose.)
+/// task space, 30 per pose) from the continuum poses have isolated solution sets: no continuum
+/// is reported, at most 16 solutions, and every root of the 200-start Newton reference (refined
+/// to 1e-13) lies within 1e-3 rad of a solver solution. (A joint-space offset moves the pose
+/// along the range of J only, i.e. onto another continuum pose.)
 #[test]
 fn near_continuum_poses_are_isolated() {
     let mut rng = ChaCha8Rng::seed_from_u64(162);
@@ -1043,7 +1042,7 @@ fn near_continuum_poses_are_isolated() {
     ] {
         let r = bundled(name).unwrap();
         let f0 = kinematics::fk(&r, &qs);
-        for k in 0..3 {
+        for k in 0..30 {
             let dp = unit(&mut rng) * 1e-9;
             let w = unit(&mut rng) * 1e-9;
             let rot = nalgebra::Rotation3::new(w).into_inner() * f0.rot;
@@ -1052,7 +1051,11 @@ fn near_continuum_poses_are_isolated() {
             check_solutions(&r, &t, &res.solutions);
             assert!(res.continuum.is_empty(), "{name} {k}: {:?}", res.reason);
             let mut confirmed = newton::reference_solutions(&r, &t, 200, 162 + k, DEDUPE);
-            confirmed.retain(|c| newton::residual(&r, &t, c) <= CONFIRM_TOL);
+            // Roots only: next to a continuum pose the residual stays ~1e-12 along stretches of
+            // the nearby curve (e.g. 5.8e-13 at a point that no Newton step improves); a root
+            // polishes to the rounding floor.
+            let floor = IkSettings { tol_residual: 1e-13, max_polish_iter: 200, ..settings() };
+            confirmed.retain_mut(|c| newton::polish(&r, &t, c, &floor).is_some());
             for c in &confirmed {
                 let d = nearest(&res.solutions, c);
                 assert!(d <= 1e-3, "{name} {k}: confirmed {c:?} lost ({d:e}); reason {:?}", res.reason);

@@ -11,9 +11,9 @@
 //! wrist axes (a line), `q2 + q3 + q4 + q6 = c` for the planar chain of four parallel axes of a UR
 //! at `q5 = 0` (a curve).
 
-use super::{newton, IkSettings, Target};
+use super::{newton, IkSettings, IkSolution, Target};
 use crate::kinematics;
-use crate::math::wrap_to_pi;
+use crate::math::{torus_distance, wrap_to_pi};
 use crate::robot::Robot;
 use serde::Serialize;
 
@@ -21,6 +21,8 @@ use serde::Serialize;
 const RANK_TOL: f64 = 1e-10;
 /// Step (rad) along the null direction used to verify a component.
 pub const STEP: f64 = 0.01;
+/// Number of predictor-corrector steps that must stay on the component.
+const WALK_STEPS: usize = 4;
 /// A joint moves along a component when its null-direction entry exceeds this.
 const MOVING: f64 = 0.05;
 /// Residual (m / rad) the re-polished point on a component must reach.
@@ -113,16 +115,7 @@ pub fn continuum_at(robot: &Robot, target: &Target, q: &[f64], settings: &IkSett
     let settings = &tight;
     for n in null_directions(robot, q) {
         for sgn in [1.0, -1.0] {
-            let mut q2: Vec<f64> = q.iter().zip(&n).map(|(a, b)| a + sgn * STEP * b).collect();
-            if newton::polish(robot, target, &mut q2, settings).is_none() {
-                continue;
-            }
-            let d: Vec<f64> = q2.iter().zip(q).map(|(a, b)| wrap_to_pi(a - b)).collect();
-            let len = d.iter().map(|x| x * x).sum::<f64>().sqrt();
-            let along = d.iter().zip(&n).map(|(a, b)| a * b).sum::<f64>().abs();
-            if len < 0.5 * STEP || along < 0.99 * len || null_directions(robot, &q2).is_empty() {
-                continue;
-            }
+            let Some(q2) = walk(robot, target, q, &n, sgn, settings) else { continue };
             let joints: Vec<usize> = (0..n.len()).filter(|&k| n[k].abs() > MOVING).map(|k| k + 1).collect();
             let (relation, line) = match relation_of(&joints, &n, q, &q2) {
                 Some((terms, c)) => {
@@ -145,6 +138,46 @@ pub fn continuum_at(robot: &Robot, target: &Target, q: &[f64], settings: &IkSett
         }
     }
     None
+}
+
+/// Predictor-corrector walk of [`WALK_STEPS`] steps of [`STEP`] rad from `q` along `sgn n`, each
+/// polished to [`VERIFY_RESIDUAL`]; every corrected point must lie within `0.1 STEP` of its
+/// prediction, have moved at least `0.5 STEP` (mostly along the current tangent) and be
+/// rank-deficient, its null direction closest to the previous one giving the next tangent.
+/// Near (not on) a continuum pose the polish is pulled to one of the few isolated roots on the
+/// nearby curve and fails one of these. Returns the first corrected point.
+fn walk(robot: &Robot, target: &Target, q: &[f64], n: &[f64], sgn: f64, settings: &IkSettings) -> Option<Vec<f64>> {
+    let mut prev = q.to_vec();
+    let mut t: Vec<f64> = n.iter().map(|x| sgn * x).collect();
+    let mut first = None;
+    for _ in 0..WALK_STEPS {
+        let pred: Vec<f64> = prev.iter().zip(&t).map(|(a, b)| a + STEP * b).collect();
+        let mut q2 = pred.clone();
+        newton::polish(robot, target, &mut q2, settings)?;
+        let off = q2.iter().zip(&pred).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt();
+        let d: Vec<f64> = q2.iter().zip(&prev).map(|(a, b)| a - b).collect();
+        let len = d.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let along = d.iter().zip(&t).map(|(a, b)| a * b).sum::<f64>();
+        if off > 0.1 * STEP || len < 0.5 * STEP || along < 0.99 * len {
+            return None;
+        }
+        let next = null_directions(robot, &q2)
+            .into_iter()
+            .map(|v| {
+                let dot: f64 = v.iter().zip(&t).map(|(a, b)| a * b).sum();
+                (dot.abs(), if dot < 0.0 { v.iter().map(|x| -x).collect() } else { v })
+            })
+            .max_by(|a, b| a.0.total_cmp(&b.0))?;
+        if next.0 < 0.9 {
+            return None;
+        }
+        t = next.1;
+        if first.is_none() {
+            first = Some(q2.clone());
+        }
+        prev = q2;
+    }
+    first
 }
 
 /// Signs `s` (first `+1`) over the moving `joints` (1-based) with `sum s_k n_k = 0` and `sum s_k
@@ -194,6 +227,28 @@ pub fn find_continua(
         }
     }
     (out, reference)
+}
+
+/// The solutions of `sols` that are roots of `target`: re-polished with the residual tolerance
+/// [`VERIFY_RESIDUAL`] (at most 100 iterations) they converge, and, re-polished, stay within
+/// `settings.tol_dedupe` of a root kept before them only once (the lowest residual is kept).
+pub fn roots_only(robot: &Robot, target: &Target, sols: Vec<IkSolution>, settings: &IkSettings) -> Vec<IkSolution> {
+    let tight = IkSettings { tol_residual: VERIFY_RESIDUAL, max_polish_iter: 100, ..settings.clone() };
+    let mut out: Vec<IkSolution> = Vec::with_capacity(sols.len());
+    for s in sols {
+        let mut q = s.q.clone();
+        if newton::polish(robot, target, &mut q, &tight).is_none() {
+            continue;
+        }
+        q.iter_mut().for_each(|x| *x = wrap_to_pi(*x));
+        let p = IkSolution { multiplicity: s.multiplicity, ..IkSolution::new(robot, target, q) };
+        match out.iter().position(|o| torus_distance(&o.q, &p.q) <= settings.tol_dedupe) {
+            Some(i) if p.residual < out[i].residual => out[i] = p,
+            Some(_) => {}
+            None => out.push(p),
+        }
+    }
+    out
 }
 
 /// Whether `q` is rank-deficient (see [`continuum_at`]).

@@ -428,6 +428,16 @@ pub fn solve(robot: &Robot, target: &Target, settings: &IkSettings) -> Result<Ik
             let (found, reference) = continuum::find_continua(robot, target, &seeds, settings);
             continua = found;
             sols.retain(|s| !continua.iter().any(|c| c.contains(&s.q)));
+            // Next to a continuum pose (e.g. 1e-9 off it) the residual is tiny all along the
+            // nearby curve: points there pass `tol_residual` without being roots. A root polishes
+            // to the rounding floor; the others are dropped, the survivors deduplicated.
+            let before = sols.len();
+            sols = continuum::roots_only(robot, target, sols, settings);
+            if before > 0 && sols.is_empty() {
+                reason = Some(format!(
+                    "singular pose: {before} candidate(s) passed tol_residual but none polishes to the rounding floor"
+                ));
+            }
             if sols.is_empty() && continua.is_empty() && !reference.is_empty() {
                 // The elimination degenerated at a singular pose and no component was verified:
                 // the multi-start Newton solutions, labelled as such (maybe incomplete).
