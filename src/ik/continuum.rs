@@ -146,7 +146,14 @@ pub fn continuum_at(robot: &Robot, target: &Target, q: &[f64], settings: &IkSett
 /// rank-deficient, its null direction closest to the previous one giving the next tangent.
 /// Near (not on) a continuum pose the polish is pulled to one of the few isolated roots on the
 /// nearby curve and fails one of these. Returns the first corrected point.
-fn walk(robot: &Robot, target: &Target, q: &[f64], n: &[f64], sgn: f64, settings: &IkSettings) -> Option<Vec<f64>> {
+fn walk(
+    robot: &Robot,
+    target: &Target,
+    q: &[f64],
+    n: &[f64],
+    sgn: f64,
+    settings: &IkSettings,
+) -> Option<Vec<f64>> {
     let mut prev = q.to_vec();
     let mut t: Vec<f64> = n.iter().map(|x| sgn * x).collect();
     let mut first = None;
@@ -232,7 +239,12 @@ pub fn find_continua(
 /// The solutions of `sols` that are roots of `target`: re-polished with the residual tolerance
 /// [`VERIFY_RESIDUAL`] (at most 100 iterations) they converge, and, re-polished, stay within
 /// `settings.tol_dedupe` of a root kept before them only once (the lowest residual is kept).
-pub fn roots_only(robot: &Robot, target: &Target, sols: Vec<IkSolution>, settings: &IkSettings) -> Vec<IkSolution> {
+pub fn roots_only(
+    robot: &Robot,
+    target: &Target,
+    sols: Vec<IkSolution>,
+    settings: &IkSettings,
+) -> Vec<IkSolution> {
     let tight = IkSettings { tol_residual: VERIFY_RESIDUAL, max_polish_iter: 100, ..settings.clone() };
     let mut out: Vec<IkSolution> = Vec::with_capacity(sols.len());
     for s in sols {
