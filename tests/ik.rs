@@ -956,6 +956,9 @@ fn continuum_at_singular_6r_poses() {
     for (name, q, relation) in [
         ("jaco2s6", vec![0.3, 3.0, 1.5, 0.6, PI, 0.7], "q4 + q6"),
         ("crx10ial", vec![0.0, 0.0, -PI / 2.0, 0.0, 0.0, 0.0], "q1 + q4"),
+        // q5 = 0: axes 2, 3, 4, 6 parallel, the planar 4R chain inside its reach: a curved
+        // one-parameter family in q2, q3, q4, q6 keeping the planar angle q2 + q3 + q4 + q6.
+        ("ur10", vec![0.3, -1.2, 1.0, -0.7, 0.0, 0.4], "q2 + q3 + q4 + q6"),
     ] {
         let r = bundled(name).unwrap();
         let t = Target::Pose(kinematics::fk(&r, &q));
@@ -967,6 +970,9 @@ fn continuum_at_singular_6r_poses() {
             .find(|c| c.contains(&q))
             .unwrap_or_else(|| panic!("{name}: {:?}", res.continuum));
         assert!(c.relation.as_deref().unwrap_or("").starts_with(relation), "{name}: {:?}", c.relation);
+        if name == "ur10" {
+            assert_eq!(c.joints, [2, 3, 4, 6], "{c:?}");
+        }
         // No isolated solution lies on a reported component.
         assert!(res.solutions.iter().all(|x| !res.continuum.iter().any(|c| c.contains(&x.q))), "{name}");
     }
@@ -976,8 +982,35 @@ fn continuum_at_singular_6r_poses() {
     let res = ik::solve(&r, &t, &s).unwrap();
     assert!(!res.solutions.is_empty() || !res.continuum.is_empty(), "ur10 home: {:?}", res.reason);
     assert!(!res.reason.as_deref().unwrap_or("").starts_with("unreachable"), "{:?}", res.reason);
-    // The multi-start points at this degenerate root are one solution, not samples.
-    assert!(nearest(&res.solutions, &q) < 1e-4 || res.continuum.iter().any(|c| c.contains(&q)), "{res:?}");
+    // The home pose is an isolated, degenerate solution, not a continuum: axes 2, 3, 4, 6 are
+    // parallel and coplanar with the arm fully stretched (axis 6 at |a2| + |a3| + d5 from axis 2,
+    // the planar chain's maximal reach), so the planar subproblem has the single solution and
+    // stepping along either null direction leaves the solution set at second order. It is
+    // reported once, with multiplicity >= 2, and no continuum.
+    assert!(res.continuum.is_empty(), "{res:?}");
+    let home = res.solutions.iter().find(|x| torus_distance(&x.q, &q) < 1e-4).expect("home solution");
+    assert!(home.multiplicity >= 2, "{home:?}");
+    // Isolation: Newton runs started 0.05 rad around home all come back to it (on the UR q5 = 0
+    // continuum above they land all along the curve, up to 0.05 rad apart).
+    let mut rng = ChaCha8Rng::seed_from_u64(1616);
+    let tight = IkSettings { tol_residual: 1e-12, max_polish_iter: 200, ..s.clone() };
+    let spread = |q0: &[f64], rng: &mut ChaCha8Rng| {
+        let t = Target::Pose(kinematics::fk(&r, q0));
+        let mut worst = 0.0f64;
+        for _ in 0..40 {
+            let dir: Vec<f64> = (0..6).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let n = dir.iter().map(|x| x * x).sum::<f64>().sqrt();
+            let mut x: Vec<f64> = q0.iter().zip(&dir).map(|(a, d)| a + 0.05 * d / n).collect();
+            if newton::polish(&r, &t, &mut x, &tight).is_some() {
+                worst = worst.max(torus_distance(&x, q0));
+            }
+        }
+        worst
+    };
+    let at_home = spread(&q, &mut rng);
+    let on_curve = spread(&[0.3, -1.2, 1.0, -0.7, 0.0, 0.4], &mut rng);
+    eprintln!("newton spread from 0.05 rad: home {at_home:e}, ur10 q5 = 0 continuum {on_curve:e}");
+    assert!(at_home < 1e-4 && on_curve > 1e-2, "home {at_home:e}, continuum {on_curve:e}");
     for i in 0..res.solutions.len() {
         for j in 0..i {
             assert!(torus_distance(&res.solutions[i].q, &res.solutions[j].q) > 1e-3, "{res:?}");
@@ -985,35 +1018,49 @@ fn continuum_at_singular_6r_poses() {
     }
 }
 
-/// Issue 16.2b: poses 1e-9 rad (random directions) from the continuum poses have isolated
-/// solution sets: no continuum is reported, and every Newton-confirmed solution (200-start
-/// reference refined to CONFIRM_TOL) and the generating configuration lie within 1e-3 rad of a
-/// solver solution (1e-9 / delta clamped to 1e-3, as in `near_singular`).
+/// Issue 16.2b: target frames 1e-9 away (a random 1e-9 m translation and 1e-9 rad rotation in
+/// task space, 30 per pose) from the continuum poses have isolated solution sets: no continuum
+/// is reported, at most 16 solutions, and every root of the 200-start Newton reference (refined
+/// to 1e-13) lies within 1e-3 rad of a solver solution. (A joint-space offset moves the pose
+/// along the range of J only, i.e. onto another continuum pose.)
 #[test]
-#[ignore = "known gap (issue 16.2b): jaco2s6 1e-9 rad off its wrist singularity is still reported as a continuum"]
 fn near_continuum_poses_are_isolated() {
     let mut rng = ChaCha8Rng::seed_from_u64(162);
+    let unit = |rng: &mut ChaCha8Rng| {
+        let v = nalgebra::Vector3::new(
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+        );
+        v / v.norm()
+    };
     for (name, qs) in [
         ("jaco2s6", vec![0.3, 3.0, 1.5, 0.6, PI, 0.7]),
         ("crx10ial", vec![0.0, 0.0, -PI / 2.0, 0.0, 0.0, 0.0]),
+        ("ur10", vec![0.3, -1.2, 1.0, -0.7, 0.0, 0.4]),
         ("ur10", vec![0.0, -PI / 2.0, 0.0, -PI / 2.0, 0.0, 0.0]),
     ] {
         let r = bundled(name).unwrap();
-        for k in 0..3 {
-            let dir: Vec<f64> = (0..6).map(|_| rng.random_range(-1.0..1.0)).collect();
-            let norm = dir.iter().map(|x| x * x).sum::<f64>().sqrt();
-            let q: Vec<f64> = qs.iter().zip(&dir).map(|(a, d)| a + 1e-9 * d / norm).collect();
-            let t = Target::from_q(&r, &q);
+        let f0 = kinematics::fk(&r, &qs);
+        for k in 0..30 {
+            let dp = unit(&mut rng) * 1e-9;
+            let w = unit(&mut rng) * 1e-9;
+            let rot = nalgebra::Rotation3::new(w).into_inner() * f0.rot;
+            let t = Target::Pose(Frame { rot, pos: f0.pos + dp });
             let res = ik::solve(&r, &t, &settings()).unwrap();
             check_solutions(&r, &t, &res.solutions);
-            assert!(res.continuum.is_empty(), "{name}: {:?}", res.reason);
+            assert!(res.continuum.is_empty(), "{name} {k}: {:?}", res.reason);
             let mut confirmed = newton::reference_solutions(&r, &t, 200, 162 + k, DEDUPE);
-            confirmed.retain(|c| newton::residual(&r, &t, c) <= CONFIRM_TOL);
+            // Roots only: next to a continuum pose the residual stays ~1e-12 along stretches of
+            // the nearby curve (e.g. 5.8e-13 at a point that no Newton step improves); a root
+            // polishes to the rounding floor.
+            let floor = IkSettings { tol_residual: 1e-13, max_polish_iter: 200, ..settings() };
+            confirmed.retain_mut(|c| newton::polish(&r, &t, c, &floor).is_some());
             for c in &confirmed {
                 let d = nearest(&res.solutions, c);
-                assert!(d <= 1e-3, "{name}: confirmed {c:?} lost ({d:e}); reason {:?}", res.reason);
+                assert!(d <= 1e-3, "{name} {k}: confirmed {c:?} lost ({d:e}); reason {:?}", res.reason);
             }
-            assert!(nearest(&res.solutions, &q) <= 1e-3, "{name}: generating q lost; {:?}", res.reason);
+            assert!(res.solutions.len() <= 16, "{name} {k}: {}", res.solutions.len());
         }
     }
 }
