@@ -237,7 +237,7 @@ pub fn find_continua(
 }
 
 /// The solutions of `sols` that are roots of `target`: re-polished with the residual tolerance
-/// [`VERIFY_RESIDUAL`] (at most 100 iterations) they converge, and, re-polished, stay within
+/// 1e-13 (`VERIFY_RESIDUAL`, at most 100 iterations) they converge, and, re-polished, stay within
 /// `settings.tol_dedupe` of a root kept before them only once (the lowest residual is kept).
 pub fn roots_only(
     robot: &Robot,
