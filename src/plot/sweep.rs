@@ -89,6 +89,60 @@ pub fn param_axis_label(name: &str) -> String {
     }
 }
 
+/// Index of column `name` of a sweep table.
+fn column(table: &SweepTable, name: &str) -> Result<usize, PlotError> {
+    table
+        .header
+        .iter()
+        .position(|h| h == name)
+        .ok_or_else(|| PlotError::Input(format!("no column `{name}` (columns: {})", table.header.join(", "))))
+}
+
+/// `--where` filters as (column index, value).
+fn filter_columns(table: &SweepTable, filter: &[(String, f64)]) -> Result<Vec<(usize, f64)>, PlotError> {
+    filter.iter().map(|(n, v)| column(table, n).map(|k| (k, *v))).collect()
+}
+
+/// The cells of a map whose points lie on an `x` by `y` grid.
+struct Cells {
+    /// Half cell sizes along x and y (parameter units).
+    hx: f64,
+    hy: f64,
+    /// Axis ranges, half a cell beyond the outer points.
+    xr: std::ops::Range<f64>,
+    yr: std::ops::Range<f64>,
+    /// Distinct x and y values.
+    nx: usize,
+    ny: usize,
+}
+
+/// The [`Cells`] of the points `(x, y)`; an error when there is no point, or when the points
+/// do not fit on an `x` by `y` grid (other parameters vary too).
+fn grid_cells(points: impl Iterator<Item = (f64, f64)> + Clone) -> Result<Cells, PlotError> {
+    let n = points.clone().count();
+    if n == 0 {
+        return Err(PlotError::Input("no rows to draw".into()));
+    }
+    let mut xs: Vec<f64> = points.clone().map(|p| p.0).collect();
+    let mut ys: Vec<f64> = points.map(|p| p.1).collect();
+    for v in [&mut xs, &mut ys] {
+        v.sort_by(f64::total_cmp);
+        v.dedup_by(|a, b| (*a - *b).abs() < 1e-12);
+    }
+    if xs.len() * ys.len() < n {
+        return Err(PlotError::Input(format!(
+            "{n} rows on a {} x {} grid: other parameters vary too (filter them with --where)",
+            xs.len(),
+            ys.len()
+        )));
+    }
+    let spacing = |v: &[f64]| if v.len() > 1 { (v[v.len() - 1] - v[0]) / (v.len() - 1) as f64 } else { 1.0 };
+    let (hx, hy) = (spacing(&xs) / 2.0, spacing(&ys) / 2.0);
+    let xr = (xs[0] - hx)..(xs[xs.len() - 1] + hx);
+    let yr = (ys[0] - hy)..(ys[ys.len() - 1] + hy);
+    Ok(Cells { hx, hy, xr, yr, nx: xs.len(), ny: ys.len() })
+}
+
 /// A parameter value of a sweep CSV: a finite number (a hand-edited `NaN` or `inf` would make
 /// the map's axes undefined), else an input error naming the value.
 fn finite_value(s: &str) -> Result<f64, PlotError> {
@@ -112,14 +166,9 @@ pub fn classification_map(
     filter: &[(String, f64)],
     title: &str,
 ) -> Result<(usize, usize), PlotError> {
-    let pos = |name: &str| {
-        table.header.iter().position(|h| h == name).ok_or_else(|| {
-            PlotError::Input(format!("no column `{name}` (columns: {})", table.header.join(", ")))
-        })
-    };
+    let pos = |name: &str| column(table, name);
     let (kx, ky) = (pos(x)?, pos(y)?);
-    let kf: Vec<(usize, f64)> =
-        filter.iter().map(|(n, v)| pos(n).map(|k| (k, *v))).collect::<Result<_, _>>()?;
+    let kf = filter_columns(table, filter)?;
     let num = finite_value;
     let mut pts = Vec::new();
     for row in table.rows.values() {
@@ -133,27 +182,7 @@ pub fn classification_map(
             pts.push((num(&row[kx])?, num(&row[ky])?, RowClass::of(table, row)));
         }
     }
-    if pts.is_empty() {
-        return Err(PlotError::Input("no rows to draw".into()));
-    }
-    let mut xs: Vec<f64> = pts.iter().map(|p| p.0).collect();
-    let mut ys: Vec<f64> = pts.iter().map(|p| p.1).collect();
-    for v in [&mut xs, &mut ys] {
-        v.sort_by(f64::total_cmp);
-        v.dedup_by(|a, b| (*a - *b).abs() < 1e-12);
-    }
-    if xs.len() * ys.len() < pts.len() {
-        return Err(PlotError::Input(format!(
-            "{} rows on a {} x {} grid: other parameters vary too (filter them with --where)",
-            pts.len(),
-            xs.len(),
-            ys.len()
-        )));
-    }
-    let spacing = |v: &[f64]| if v.len() > 1 { (v[v.len() - 1] - v[0]) / (v.len() - 1) as f64 } else { 1.0 };
-    let (hx, hy) = (spacing(&xs) / 2.0, spacing(&ys) / 2.0);
-    let xr = (xs[0] - hx)..(xs[xs.len() - 1] + hx);
-    let yr = (ys[0] - hy)..(ys[ys.len() - 1] + hy);
+    let Cells { hx, hy, xr, yr, nx, ny } = grid_cells(pts.iter().map(|p| (p.0, p.1)))?;
     let agree = pts.iter().filter(|p| matches!(p.2, RowClass::Cuspidal | RowClass::NonCuspidal)).count();
     let generic = pts.iter().filter(|p| !matches!(p.2, RowClass::NonGeneric(_) | RowClass::Error)).count();
     let font = |s: u32| ("sans-serif", s).into_font();
@@ -204,7 +233,7 @@ pub fn classification_map(
         }
         yy += 20;
         for line in [
-            format!("{} robots, {}x{} grid", pts.len(), xs.len(), ys.len()),
+            format!("{} robots, {nx}x{ny} grid", pts.len()),
             format!("verdicts agree on {agree}/{generic} generic robots"),
             "crosses: disagreement".to_string(),
         ] {
@@ -259,14 +288,9 @@ pub fn margin_map(
     filter: &[(String, f64)],
     title: &str,
 ) -> Result<(usize, usize), PlotError> {
-    let pos = |name: &str| {
-        table.header.iter().position(|h| h == name).ok_or_else(|| {
-            PlotError::Input(format!("no column `{name}` (columns: {})", table.header.join(", ")))
-        })
-    };
+    let pos = |name: &str| column(table, name);
     let (kx, ky, kv, km) = (pos(x)?, pos(y)?, pos("verdict")?, pos("margin")?);
-    let kf: Vec<(usize, f64)> =
-        filter.iter().map(|(n, v)| pos(n).map(|k| (k, *v))).collect::<Result<_, _>>()?;
+    let kf = filter_columns(table, filter)?;
     let num = finite_value;
     // (x, y, class) with class Some(margin) for cuspidal, None + verdict otherwise.
     let mut pts: Vec<(f64, f64, Result<f64, &str>)> = Vec::new();
@@ -282,23 +306,7 @@ pub fn margin_map(
         };
         pts.push((num(&row[kx])?, num(&row[ky])?, class));
     }
-    if pts.is_empty() {
-        return Err(PlotError::Input("no rows to draw".into()));
-    }
-    let mut xs: Vec<f64> = pts.iter().map(|p| p.0).collect();
-    let mut ys: Vec<f64> = pts.iter().map(|p| p.1).collect();
-    for v in [&mut xs, &mut ys] {
-        v.sort_by(|a, b| a.total_cmp(b));
-        v.dedup_by(|a, b| (*a - *b).abs() < 1e-12);
-    }
-    if xs.len() * ys.len() < pts.len() {
-        return Err(PlotError::Input(format!(
-            "{} rows on a {} x {} grid: other parameters vary too (filter them with --where)",
-            pts.len(),
-            xs.len(),
-            ys.len()
-        )));
-    }
+    let Cells { hx, hy, xr, yr, nx, ny } = grid_cells(pts.iter().map(|p| (p.0, p.1)))?;
     let logs: Vec<f64> =
         pts.iter().filter_map(|p| p.2.ok()).filter(|m| *m > 0.0).map(|m| m.log10()).collect();
     let with_margin = logs.len();
@@ -313,10 +321,6 @@ pub fn margin_map(
         Err("undecided") => RGBColor(70, 70, 70),
         Err(_) => RGBColor(240, 150, 200),
     };
-    let spacing = |v: &[f64]| if v.len() > 1 { (v[v.len() - 1] - v[0]) / (v.len() - 1) as f64 } else { 1.0 };
-    let (hx, hy) = (spacing(&xs) / 2.0, spacing(&ys) / 2.0);
-    let xr = (xs[0] - hx)..(xs[xs.len() - 1] + hx);
-    let yr = (ys[0] - hy)..(ys[ys.len() - 1] + hy);
     let count = |name: &str| pts.iter().filter(|p| p.2 == Err(name)).count();
     let font = |s: u32| ("sans-serif", s).into_font();
     let e = |e: &dyn std::fmt::Debug| format!("{e:?}");
@@ -382,7 +386,7 @@ pub fn margin_map(
         }
         yy += 10;
         let mut lines = vec![
-            format!("{} robots, {}x{} grid", pts.len(), xs.len(), ys.len()),
+            format!("{} robots, {nx}x{ny} grid", pts.len()),
             "margin: best min s det(DJ) along".to_string(),
             "a verified witness path (units of eps)".to_string(),
         ];
