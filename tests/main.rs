@@ -7,5 +7,6 @@ mod dynamics;
 mod experiment;
 mod ik;
 mod ocp;
+mod plot;
 mod robot;
 mod scan;

@@ -2,23 +2,7 @@
 //! default slice of a 6R picture is nonsingular and printed, and a sliced picture with paths
 //! carries the trace strip under it.
 
-use std::process::Command;
-
-fn run(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_cuspidal")).args(args).output().expect("run cuspidal");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
-
-fn temp_dir(tag: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("cuspidal-plot-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+use super::common::{run_cli, temp_dir};
 
 /// PNG width and height from the IHDR chunk.
 fn png_size(p: &std::path::Path) -> (u32, u32) {
@@ -33,9 +17,9 @@ fn png_size(p: &std::path::Path) -> (u32, u32) {
 /// slice q4 = q5 = 0; it prints the slice it chose and how much of it is nonsingular.
 #[test]
 fn crx_default_slice_is_printed_and_nonsingular() {
-    let d = temp_dir("slice");
+    let d = temp_dir("plot-slice");
     let png = d.join("crx.png");
-    let (code, out, err) = run(&[
+    let (code, out, err) = run_cli(&[
         "aspects",
         "crx10ial",
         "--domain",
@@ -54,7 +38,7 @@ fn crx_default_slice_is_printed_and_nonsingular() {
     assert!(pct >= 50.0, "{line}");
     assert_eq!(png_size(&png), (1200, 860));
     // The JSON names it too.
-    let (code, out, _) = run(&[
+    let (code, out, _) = run_cli(&[
         "aspects",
         "crx10ial",
         "--domain",
@@ -75,9 +59,9 @@ fn crx_default_slice_is_printed_and_nonsingular() {
 /// the strip with s det(DJ) along each path; a 3R picture (the whole map) does not need it.
 #[test]
 fn sliced_path_pictures_carry_the_trace_strip() {
-    let d = temp_dir("strip");
+    let d = temp_dir("plot-strip");
     let png = d.join("crx.png");
-    let (code, out, err) = run(&[
+    let (code, out, err) = run_cli(&[
         "connect",
         "crx10ial",
         "--q0=-0.7135,3.1168,0.9131,-1.2181,-2.1943,-1.2099",
@@ -91,7 +75,7 @@ fn sliced_path_pictures_carry_the_trace_strip() {
     assert!(out.contains("CONNECTED"), "{out}");
     assert_eq!(png_size(&png), (1200, 1240), "the strip is under the map");
     let png3 = d.join("nonorth3r.png");
-    let (code, _, err) = run(&[
+    let (code, _, err) = run_cli(&[
         "connect",
         "nonorth3r",
         "--q0",
